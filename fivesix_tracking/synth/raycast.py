@@ -1,0 +1,283 @@
+"""Numba ray caster: first hit of each pixel's ray against a packed scene, in camera frame.
+
+Rays start at the optical centre with direction (x, y, 1), so the hit parameter t is the
+depth z directly. Each primitive is only tested inside the pixel rectangle its bounding
+sphere projects to, which is what makes a person-sized object cheap to add to a cached
+static background (see :func:`raycast_into`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from .primitives import BOX, CAPSULE, ELLIPSOID, PLANE, SPHERE, PackedScene
+
+NEAR = 0.05
+INF = np.inf
+
+
+@njit(cache=True, inline="always")
+def _sphere_t(dx, dy, dz, cx, cy, cz, r):
+    a = dx * dx + dy * dy + dz * dz
+    b = dx * cx + dy * cy + dz * cz
+    c = cx * cx + cy * cy + cz * cz - r * r
+    disc = b * b - a * c
+    if disc < 0.0:
+        return INF
+    s = math.sqrt(disc)
+    t = (b - s) / a
+    if t > NEAR:
+        return t
+    t = (b + s) / a
+    if t > NEAR:
+        return t
+    return INF
+
+
+@njit(cache=True)
+def _hit(kind, g, dx, dy, dz, out_n):
+    """Ray parameter of the first hit (INF if none); writes the unit normal into out_n."""
+    if kind == SPHERE:
+        t = _sphere_t(dx, dy, dz, g[0], g[1], g[2], g[6])
+        if t < INF:
+            out_n[0] = (t * dx - g[0]) / g[6]
+            out_n[1] = (t * dy - g[1]) / g[6]
+            out_n[2] = (t * dz - g[2]) / g[6]
+        return t
+    if kind == CAPSULE:
+        # Closest approach of the ray to the segment, then the sphere at that segment point,
+        # refined: intersect the infinite cylinder, clamp to the segment, else the end caps.
+        ax, ay, az = g[0], g[1], g[2]
+        bax, bay, baz = g[3] - ax, g[4] - ay, g[5] - az
+        r = g[6]
+        oax, oay, oaz = -ax, -ay, -az
+        baba = bax * bax + bay * bay + baz * baz
+        bard = bax * dx + bay * dy + baz * dz
+        baoa = bax * oax + bay * oay + baz * oaz
+        rdoa = dx * oax + dy * oay + dz * oaz
+        oaoa = oax * oax + oay * oay + oaz * oaz
+        dd = dx * dx + dy * dy + dz * dz
+        qa = baba * dd - bard * bard
+        qb = baba * rdoa - baoa * bard
+        qc = baba * oaoa - baoa * baoa - r * r * baba
+        best = INF
+        if qa > 1e-12:
+            h = qb * qb - qa * qc
+            if h >= 0.0:
+                t = (-qb - math.sqrt(h)) / qa
+                y = baoa + t * bard
+                if t > NEAR and y > 0.0 and y < baba:
+                    best = t
+                    s = y / baba
+                    px = t * dx - (ax + s * bax)
+                    py = t * dy - (ay + s * bay)
+                    pz = t * dz - (az + s * baz)
+                    out_n[0] = px / r
+                    out_n[1] = py / r
+                    out_n[2] = pz / r
+        if best == INF:
+            ta = _sphere_t(dx, dy, dz, ax, ay, az, r)
+            tb = _sphere_t(dx, dy, dz, g[3], g[4], g[5], r)
+            if ta < tb:
+                best = ta
+                out_n[0] = (ta * dx - ax) / r
+                out_n[1] = (ta * dy - ay) / r
+                out_n[2] = (ta * dz - az) / r
+            elif tb < INF:
+                best = tb
+                out_n[0] = (tb * dx - g[3]) / r
+                out_n[1] = (tb * dy - g[4]) / r
+                out_n[2] = (tb * dz - g[5]) / r
+        return best
+    if kind == BOX or kind == ELLIPSOID:
+        # local frame: o' = R(0 - c), d' = R d
+        ox = -(g[3] * g[0] + g[4] * g[1] + g[5] * g[2])
+        oy = -(g[6] * g[0] + g[7] * g[1] + g[8] * g[2])
+        oz = -(g[9] * g[0] + g[10] * g[1] + g[11] * g[2])
+        lx = g[3] * dx + g[4] * dy + g[5] * dz
+        ly = g[6] * dx + g[7] * dy + g[8] * dz
+        lz = g[9] * dx + g[10] * dy + g[11] * dz
+        ex, ey, ez = g[12], g[13], g[14]
+        if kind == ELLIPSOID:
+            # scale to the unit sphere; t is unchanged by the scaling
+            t = _sphere_t(lx / ex, ly / ey, lz / ez, -ox / ex, -oy / ey, -oz / ez, 1.0)
+            if t < INF:
+                nx = (ox + t * lx) / (ex * ex)
+                ny = (oy + t * ly) / (ey * ey)
+                nz = (oz + t * lz) / (ez * ez)
+                # back to camera frame: n = R^T n'
+                wx = g[3] * nx + g[6] * ny + g[9] * nz
+                wy = g[4] * nx + g[7] * ny + g[10] * nz
+                wz = g[5] * nx + g[8] * ny + g[11] * nz
+                nn = math.sqrt(wx * wx + wy * wy + wz * wz)
+                out_n[0] = wx / nn
+                out_n[1] = wy / nn
+                out_n[2] = wz / nn
+            return t
+        # slabs
+        tmin = -INF
+        tmax = INF
+        axis = -1
+        sign = 1.0
+        for k in range(3):
+            if k == 0:
+                o, d, e = ox, lx, ex
+            elif k == 1:
+                o, d, e = oy, ly, ey
+            else:
+                o, d, e = oz, lz, ez
+            if abs(d) < 1e-15:
+                if o < -e or o > e:
+                    return INF
+            else:
+                t1 = (-e - o) / d
+                t2 = (e - o) / d
+                s = -1.0
+                if t1 > t2:
+                    t1, t2 = t2, t1
+                    s = 1.0
+                if t1 > tmin:
+                    tmin = t1
+                    axis = k
+                    sign = s
+                if t2 < tmax:
+                    tmax = t2
+        if tmin > tmax or tmax < NEAR:
+            return INF
+        t = tmin
+        if t < NEAR:
+            # inside the box: the exit face is what a camera inside would see (room walls)
+            t = tmax
+            return INF if t < NEAR else _box_exit_normal(g, ox, oy, oz, lx, ly, lz, t, out_n)
+        out_n[0] = sign * g[3 + 3 * axis]
+        out_n[1] = sign * g[4 + 3 * axis]
+        out_n[2] = sign * g[5 + 3 * axis]
+        return t
+    if kind == PLANE:
+        nx, ny, nz = g[3], g[4], g[5]
+        den = nx * dx + ny * dy + nz * dz
+        if abs(den) < 1e-15:
+            return INF
+        t = (nx * g[0] + ny * g[1] + nz * g[2]) / den
+        if t <= NEAR:
+            return INF
+        s = -1.0 if den > 0 else 1.0
+        out_n[0] = s * nx
+        out_n[1] = s * ny
+        out_n[2] = s * nz
+        return t
+    return INF
+
+
+@njit(cache=True)
+def _box_exit_normal(g, ox, oy, oz, lx, ly, lz, t, out_n):
+    px = (ox + t * lx) / g[12]
+    py = (oy + t * ly) / g[13]
+    pz = (oz + t * lz) / g[14]
+    ax = abs(px)
+    ay = abs(py)
+    az = abs(pz)
+    if ax >= ay and ax >= az:
+        k, s = 0, -1.0 if px > 0 else 1.0
+    elif ay >= az:
+        k, s = 1, -1.0 if py > 0 else 1.0
+    else:
+        k, s = 2, -1.0 if pz > 0 else 1.0
+    out_n[0] = s * g[3 + 3 * k]
+    out_n[1] = s * g[4 + 3 * k]
+    out_n[2] = s * g[5 + 3 * k]
+    return t
+
+
+@njit(cache=True)
+def _rects(bsphere, fx, fy, cx, cy, W, H):
+    """Conservative pixel rectangle [u0, u1) x [v0, v1) of each bounding sphere."""
+    n = bsphere.shape[0]
+    out = np.zeros((n, 4), dtype=np.int64)
+    for i in range(n):
+        x, y, z, r = bsphere[i, 0], bsphere[i, 1], bsphere[i, 2], bsphere[i, 3]
+        if not np.isfinite(r) or z - r <= NEAR:
+            if z + r <= NEAR:
+                out[i, 0] = 0
+                out[i, 1] = 0
+                out[i, 2] = 0
+                out[i, 3] = 0
+            else:
+                out[i, 0] = 0
+                out[i, 1] = W
+                out[i, 2] = 0
+                out[i, 3] = H
+            continue
+        zn = z - r
+        zf = z + r
+        umin = min((x - r) / zn, (x - r) / zf) * fx + cx
+        umax = max((x + r) / zn, (x + r) / zf) * fx + cx
+        vmin = min((y - r) / zn, (y - r) / zf) * fy + cy
+        vmax = max((y + r) / zn, (y + r) / zf) * fy + cy
+        out[i, 0] = max(0, min(W, int(math.floor(umin))))
+        out[i, 1] = max(0, min(W, int(math.ceil(umax)) + 1))
+        out[i, 2] = max(0, min(H, int(math.floor(vmin))))
+        out[i, 3] = max(0, min(H, int(math.ceil(vmax)) + 1))
+    return out
+
+
+@njit(cache=True, parallel=True)
+def _cast(kind, geom, rects, fx, fy, cx, cy, depth, prim, normal, offset):
+    H = depth.shape[0]
+    n = kind.shape[0]
+    for v in prange(H):
+        nbuf = np.empty(3)
+        dy = (v - cy) / fy
+        for i in range(n):
+            if v < rects[i, 2] or v >= rects[i, 3]:
+                continue
+            g = geom[i]
+            k = kind[i]
+            for u in range(rects[i, 0], rects[i, 1]):
+                dx = (u - cx) / fx
+                t = _hit(k, g, dx, dy, 1.0, nbuf)
+                if t < depth[v, u]:
+                    depth[v, u] = t
+                    prim[v, u] = i + offset
+                    normal[v, u, 0] = nbuf[0]
+                    normal[v, u, 1] = nbuf[1]
+                    normal[v, u, 2] = nbuf[2]
+
+
+class Hits:
+    """First-hit buffers of one view: depth z (m, inf = nothing), primitive index, normal."""
+
+    def __init__(self, height: int, width: int):
+        self.depth = np.full((height, width), np.inf)
+        self.prim = np.full((height, width), -1, dtype=np.int32)
+        self.normal = np.zeros((height, width, 3), dtype=np.float32)
+
+    def copy(self) -> "Hits":
+        h = Hits.__new__(Hits)
+        h.depth = self.depth.copy()
+        h.prim = self.prim.copy()
+        h.normal = self.normal.copy()
+        return h
+
+
+def raycast_into(hits: Hits, scene_cam: PackedScene, fx: float, fy: float, cx: float, cy: float,
+                 offset: int = 0) -> Hits:
+    """Cast ``scene_cam`` (already in the camera frame) into ``hits`` with a z-test, in place.
+
+    ``offset`` is added to the primitive indices written, so several scenes (a cached static
+    background and the moving objects) can share one index space.
+    """
+    if len(scene_cam) == 0:
+        return hits
+    H, W = hits.depth.shape
+    rects = _rects(scene_cam.bsphere, fx, fy, cx, cy, W, H)
+    _cast(scene_cam.kind, scene_cam.geom, rects, fx, fy, cx, cy, hits.depth, hits.prim,
+          hits.normal, offset)
+    return hits
+
+
+def raycast(scene_cam: PackedScene, fx, fy, cx, cy, width: int, height: int) -> Hits:
+    return raycast_into(Hits(height, width), scene_cam, fx, fy, cx, cy)

@@ -1,0 +1,80 @@
+"""Rigid transforms: quaternions (x, y, z, w, as ROS writes them) and 4x4 homogeneous matrices."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def quat_to_matrix(q) -> np.ndarray:
+    """Rotation matrix of a quaternion (x, y, z, w); normalised first. Raises ValueError on zero."""
+    x, y, z, w = np.asarray(q, dtype=np.float64)
+    n = np.sqrt(x * x + y * y + z * z + w * w)
+    if not np.isfinite(n) or n < 1e-12:
+        raise ValueError(f"quaternion {list(q)} has no rotation (norm {n})")
+    x, y, z, w = x / n, y / n, z / n, w / n
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def matrix_to_quat(R: np.ndarray) -> np.ndarray:
+    """Quaternion (x, y, z, w) with w >= 0 of a rotation matrix."""
+    R = np.asarray(R, dtype=np.float64)
+    tr = np.trace(R)
+    if tr > 0:
+        s = 2.0 * np.sqrt(tr + 1.0)
+        q = [(R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, 0.25 * s]
+    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        q = [0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s, (R[2, 1] - R[1, 2]) / s]
+    elif R[1, 1] > R[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
+        q = [(R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s, (R[0, 2] - R[2, 0]) / s]
+    else:
+        s = 2.0 * np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
+        q = [(R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s, (R[1, 0] - R[0, 1]) / s]
+    q = np.array(q)
+    q /= np.linalg.norm(q)
+    return q if q[3] >= 0 else -q
+
+
+def homogeneous(R: np.ndarray, t) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = t
+    return T
+
+
+def from_translation_quat(t, q) -> np.ndarray:
+    """4x4 transform from a translation and a quaternion (x, y, z, w)."""
+    return homogeneous(quat_to_matrix(q), np.asarray(t, dtype=np.float64))
+
+
+def invert(T: np.ndarray) -> np.ndarray:
+    R = T[:3, :3]
+    return homogeneous(R.T, -R.T @ T[:3, 3])
+
+
+def apply(T: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Transform (N, 3) points."""
+    return pts @ T[:3, :3].T + T[:3, 3]
+
+
+def axis_angle(axis, angle: float) -> np.ndarray:
+    a = np.asarray(axis, dtype=np.float64)
+    a = a / np.linalg.norm(a)
+    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+
+
+def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """Camera -> world transform of an optical frame (z forward, x right, y down) at ``eye``."""
+    eye = np.asarray(eye, dtype=np.float64)
+    z = np.asarray(target, dtype=np.float64) - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, np.asarray(up, dtype=np.float64))
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    return homogeneous(np.stack([x, y, z], axis=1), eye)

@@ -1,0 +1,31 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = "fivesix_tracking"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "test.*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/config", glob("config/*")),
+        ("share/" + package_name + "/launch", glob("launch/*.py")),
+    ],
+    package_data={"fivesix_tracking": ["data/*.yaml"]},
+    include_package_data=True,
+    install_requires=["setuptools", "numpy", "scipy", "numba", "pyyaml", "rosbags"],
+    zip_safe=True,
+    maintainer="fivesix_tracking developers",
+    maintainer_email="fivesix@example.org",
+    description="Multi-Kinect v2 upper-body tracking for a robot-surgery workcell (ROS 2 Jazzy).",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={
+        "console_scripts": [
+            "fivesix = fivesix_tracking.cli:main",
+        ],
+    },
+)
