@@ -8,12 +8,17 @@ STAMP  := $(VENV)/.installed
 
 venv: $(STAMP)
 
+# pip's notes about local index folders it skips are noise here; real errors still fail the step.
+PIP    := $(VPY) -m pip install -q --disable-pip-version-check
+
 $(STAMP): setup.py setup.cfg requirements.txt requirements-ros.txt
 	@test -x $(VPY) || $(PYTHON) -m venv $(VENV)
-	$(VPY) -m pip install -q -r requirements.txt
+	@echo "make venv: installing requirements into $(VENV)"
+	@$(PIP) -r requirements.txt 2> $(VENV)/pip.log || { cat $(VENV)/pip.log; exit 1; }
 	@# The ROS wheels only where rclpy is not already importable (e.g. no sourced ROS install).
-	@$(VPY) -c "import rclpy" 2>/dev/null || $(VPY) -m pip install -q -r requirements-ros.txt
-	$(VPY) -m pip install -q --no-deps -e .
+	@$(VPY) -c "import rclpy" 2>/dev/null || { echo "make venv: rclpy not importable, installing the ROS 2 Jazzy wheels"; \
+		$(PIP) -r requirements-ros.txt 2>> $(VENV)/pip.log || { cat $(VENV)/pip.log; exit 1; }; }
+	@$(PIP) --no-deps -e . 2>> $(VENV)/pip.log || { cat $(VENV)/pip.log; exit 1; }
 	@touch $(STAMP)
 
 test: venv

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .scene import TABLE_TOP, TABLE_X, TABLE_Y
 from ..joints import (
     BONES,
     CHEST,
@@ -56,9 +57,10 @@ FRAME_COUNTS: dict[tuple[int, int], int] = {
 THESIS_FPS = 5.0
 ACTIONS: tuple[int, ...] = (1, 2, 3, 4, 5, 6)
 
-TABLE_TOP_Z = 0.90  # operating table top (m)
-TABLE_NEAR_X = 0.28  # its near edge
-TABLE_HALF_Y = 1.0  # it spans y in [-1, 1]
+# the operating table, as the scene renders it
+TABLE_TOP_Z = TABLE_TOP  # table top (m)
+TABLE_NEAR_X = TABLE_X[0]  # its near edge: the clinician's belly touches it
+TABLE_HALF_Y = TABLE_Y[1]  # it spans y in [-1, 1]
 TOUCH_WRIST_Z = 0.95  # wrist centre with the hand flat on the table (action 4)
 
 V_TARGET = 1.15  # nominal peak wrist speed of a movement (m/s)
@@ -87,7 +89,7 @@ class Motion(ABC):
     def bone_lengths(self) -> np.ndarray:
         """Median length of each bone of ``joints.BONES`` (m), over 101 samples."""
         j = self.joints(np.linspace(0.0, self.duration, 101))
-        return np.median(_bone_lengths(j), axis=0)
+        return np.median(bone_lengths_of(j), axis=0)
 
     def sample(self, fps: float) -> tuple[np.ndarray, np.ndarray]:
         """Times ``k / fps`` covering ``[0, duration)`` and the joints at them."""
@@ -96,7 +98,7 @@ class Motion(ABC):
         return t, self.joints(t)
 
 
-def _bone_lengths(j: np.ndarray) -> np.ndarray:
+def bone_lengths_of(j: np.ndarray) -> np.ndarray:
     """(..., 9, 3) joints -> (..., len(BONES)) bone lengths."""
     p = np.array([b[0] for b in BONES])
     c = np.array([b[1] for b in BONES])
@@ -175,9 +177,6 @@ class _Body:
     def shoulder(self, side: str) -> np.ndarray:
         return self.offsets()[3 if side == "R" else 4]
 
-    def chest(self) -> np.ndarray:
-        return self.offsets()[0]
-
     def fk(
         self,
         pose: np.ndarray,
@@ -199,7 +198,8 @@ class _Body:
         local[:, HEAD] = off[2]
         local[:, R_SHOULDER] = off[3]
         local[:, L_SHOULDER] = off[4]
-        for arm, sh, el, wr, sign in ((R_ARM, R_SHOULDER, R_ELBOW, R_WRIST, 1.0), (L_ARM, L_SHOULDER, L_ELBOW, L_WRIST, -1.0)):
+        arms = ((R_ARM, R_SHOULDER, R_ELBOW, R_WRIST, 1.0), (L_ARM, L_SHOULDER, L_ELBOW, L_WRIST, -1.0))
+        for arm, sh, el, wr, sign in arms:
             a = pose[:, arm]
             u = _dirs(a[:, 0], a[:, 1])
             f = _dirs(a[:, 2], a[:, 3])
@@ -313,7 +313,9 @@ class _Key:
     label: str = ""
 
 
-def _pose(right: tuple[float, ...], left: tuple[float, ...], yaw: float = 0.0, pitch: float = 0.0, roll: float = 0.0) -> np.ndarray:
+def _pose(
+    right: tuple[float, ...], left: tuple[float, ...], yaw: float = 0.0, pitch: float = 0.0, roll: float = 0.0
+) -> np.ndarray:
     return np.array([yaw, pitch, roll, *right, *left], dtype=float)
 
 
@@ -344,6 +346,11 @@ def _smoothstep(x: np.ndarray) -> np.ndarray:
     return x * x * (3.0 - 2.0 * x)
 
 
+def _minimum_jerk(x: np.ndarray) -> np.ndarray:
+    x = np.clip(x, 0.0, 1.0)
+    return x**3 * (10.0 - 15.0 * x + 6.0 * x * x)
+
+
 def _smoothstep_integral(x: np.ndarray) -> np.ndarray:
     x = np.clip(x, 0.0, 1.0)
     return x**3 - 0.5 * x**4
@@ -362,10 +369,12 @@ class _Walk:
     stride: float = 1.25  # m per gait cycle (two steps)
     bob: float = 0.012  # vertical bob peak-to-peak (m)
     lateral: float = 0.010  # side-to-side sway amplitude (m)
+    side_time: float = 0.9  # duration of the final sideways step (s)
 
     @property
     def distance(self) -> float:
-        return float(np.hypot(self.end[0] - self.start[0], self.end[1] - self.start[1]))
+        """Length of the walk along y (the small x offset is stepped at the end)."""
+        return abs(self.end[1] - self.start[1])
 
     @property
     def t_cruise(self) -> float:
@@ -377,7 +386,8 @@ class _Walk:
 
     @property
     def heading_deg(self) -> float:
-        return float(np.degrees(np.arctan2(self.end[1] - self.start[1], self.end[0] - self.start[0])))
+        """The way the person faces while walking (along y; the x offset is a final step)."""
+        return -90.0 if self.end[1] < self.start[1] else 90.0
 
     def travelled(self, t: np.ndarray) -> np.ndarray:
         v, tu, tc, td = self.speed, self.t_up, self.t_cruise, self.t_down
@@ -396,15 +406,19 @@ class _Walk:
     def offset(self, t: np.ndarray) -> np.ndarray:
         """(N, 2) position relative to ``end``.
 
-        Mostly straight, but the sideways (x) part of the approach is left to the last stretch:
-        the person keeps clear of the table edge while walking along it, facing -y with the
-        left hand towards the table, and closes in on the station while turning to it.
+        The sideways (x) part of the approach is left to a short step at the end: walking along
+        the table edge facing -y, the left hand is towards the table, so the person keeps clear
+        of it and closes in only once turned to it.
         """
         frac = np.clip(self.travelled(t) / self.distance, 0.0, 1.0)
         d = np.array(self.start) - np.array(self.end)
-        along = 1.0 - frac
-        late = along * (1.0 + 1.5 * frac)
-        return np.stack([late * d[0], along * d[1]], axis=-1)
+        side = 1.0 - _minimum_jerk((np.asarray(t) - self.side_start) / self.side_time)
+        return np.stack([side * d[0], (1.0 - frac) * d[1]], axis=-1)
+
+    @property
+    def side_start(self) -> float:
+        """When the sideways step towards the table begins (the trunk has mostly turned)."""
+        return self.duration - 0.5
 
     def phase(self, t: np.ndarray) -> np.ndarray:
         return 2.0 * np.pi * self.travelled(t) / self.stride
@@ -434,8 +448,8 @@ class _Sway:
         x = self._wave(t, self.amp_x, self.period_x, self.phase_x)
         b = self._wave(t, 1.0, self.period_b, self.phase_b)
         trans = np.stack([x, y, 0.002 * b], axis=-1)
-        # Shifting the weight to one leg tilts the trunk a little the other way.
-        roll = -0.6 * y / max(self.amp_y, 1e-9) * (self.amp_y / 0.01)
+        # Shifting the weight sideways tilts the trunk a little (0.6 deg per cm).
+        roll = -60.0 * y
         ang = np.stack([np.zeros_like(t), self.breath_deg * b, roll], axis=-1)
         return trans, ang
 
@@ -518,14 +532,17 @@ class ActionMotion(Motion):
         chest_neck = off[1, 2] - off[0, 2]
         neck_head = off[2, 2] - off[1, 2]
         chest_sh = float(np.linalg.norm(off[3] - off[0]))
-        return np.array([chest_neck, neck_head, chest_sh, s.upper_arm, s.forearm, chest_sh, s.upper_arm, s.forearm])
+        ua, fa = s.upper_arm, s.forearm
+        return np.array([chest_neck, neck_head, chest_sh, ua, fa, chest_sh, ua, fa])
 
 
 # --------------------------------------------------------------------------------------------
 # Scheduling: durations from wrist paths, then stretched to the thesis's duration
 
 
-def _knots(keys: list[_Key], durs: np.ndarray, holds: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str], list[int]]:
+def _knots(
+    keys: list[_Key], durs: np.ndarray, holds: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str], list[int]]:
     """Knot times/values/via flags; ``seg_start[i]`` is the knot index where move i (into key i+1) starts."""
     times, values, via, labels, seg_start = [0.0], [keys[0].pose], [False], [keys[0].label], []
     if holds[0] > 0:
@@ -562,7 +579,9 @@ def _segment_peaks(body: _Body, keys: list[_Key], durs: np.ndarray, holds: np.nd
     return speed.max(axis=(1, 2))
 
 
-def _schedule(body: _Body, keys: list[_Key], duration: float, tempo: np.ndarray) -> tuple[_Spline, list[str], float]:
+def _schedule(
+    body: _Body, keys: list[_Key], duration: float, tempo: np.ndarray
+) -> tuple[_Spline, list[str], float]:
     """Times the script to last exactly ``duration``; returns the spline, labels and the stretch
     factor applied to the nominal timing (< 1: faster than ``V_TARGET`` to fit)."""
     n_moves = len(keys) - 1
@@ -627,9 +646,9 @@ class _Poses:
         ext_l = (-12.0 + rng.uniform(-3, 3), -4.0 + rng.uniform(-3, 2), -9.0 + rng.uniform(-3, 3), -2.0)
         self.extended = _pose(ext, _mirror_arm(ext_l))
         # Arms hanging by the sides, just clear of the trunk (more so for a broader one), the
-        # elbows slightly bent so the forearms point forward-down.
+        # forearms nearly vertical (the table edge is right in front).
         tilt = 8.0 + 10.0 * (subject.girth - 1.0)
-        hang = (-85.0, -(90.0 - tilt), 0.0, -74.0)
+        hang = (-85.0, -(90.0 - tilt), 0.0, -86.0)
         self.hanging = _pose(hang, _mirror_arm(hang))
 
     def fk(self, pose: np.ndarray) -> np.ndarray:
@@ -647,10 +666,14 @@ class _Poses:
         return p
 
     # actions 2 and 6
-    def crossed(self, cu: float, cf: float, progress: float = 1.0) -> np.ndarray:
-        """Arms crossed horizontally in front, right arm on top; lowers the left one until the
+    def crossed(self, cu: float, past: float, progress: float = 1.0) -> np.ndarray:
+        """Arms crossed horizontally in front, right arm on top, upper arms turned in by ``cu``
+        degrees and each wrist ``past`` metres beyond the midline; lowers the left arm until the
         forearms clear each other. ``progress`` < 1 gives the approach: the same heights, the
         arms not yet turned in (so the upper arm gets above the lower one before they meet)."""
+        s = self.s
+        reach_y = (s.shoulder_width / 2.0 + past - s.upper_arm * np.sin(np.radians(cu))) / s.forearm
+        cf = float(np.degrees(np.arcsin(np.clip(reach_y, 0.2, np.sin(np.radians(70.0))))))
         for drop in np.arange(3.0, 30.0, 1.0):
             p = _pose((cu, -2.0, cf, 0.0), (-cu, -2.0 - drop, -cf, -drop))
             if self.clearance(p) >= 0.008:
@@ -680,17 +703,20 @@ class _Poses:
         return _pose((-amp, -6.0, -amp + 5.0, -4.0), _mirror_arm((-amp, -6.0, -amp + 5.0, -4.0)))
 
     # action 3
-    def vertical_cross(self, x_frac: float, wrist_y: float = 0.03) -> np.ndarray:
-        """Forearms raised and crossed at the wrists in front of the face, right arm in front
-        (``wrist_y`` > 0: the right wrist is that far left of the midline; < 0: not yet crossed)."""
+    def vertical_cross(self, reach_frac: float, wrist_y: float = 0.03) -> np.ndarray:
+        """Forearms raised and crossed at the wrists in front of the face, right arm in front,
+        its wrist ``reach_frac`` of the arm's reach from the shoulder (``wrist_y`` > 0: the right
+        wrist is that far left of the midline; < 0: not yet crossed)."""
         s, b = self.s, self.body
         sh_z = b.shoulder("R")[2]
-        xc = x_frac * s.reach()
-        for depth in np.arange(0.04, 0.16, 0.005):
-            tr = np.array([xc + depth, wrist_y, sh_z + 0.10])
-            tl = np.array([xc - depth, -wrist_y, sh_z + 0.10])
-            ur, fr = _ik(b.shoulder("R"), tr, s.upper_arm, s.forearm, np.array([0.2, -0.7, -1.0]))
-            ul, fl = _ik(b.shoulder("L"), tl, s.upper_arm, s.forearm, np.array([0.2, 0.7, -1.0]))
+        rise = 0.13
+        dy = s.shoulder_width / 2.0 + wrist_y
+        x_front = np.sqrt(max((reach_frac * s.reach()) ** 2 - dy * dy - rise * rise, 0.04))
+        for depth in np.arange(0.08, 0.3, 0.01):
+            tr = np.array([x_front, wrist_y, sh_z + rise])
+            tl = np.array([x_front - depth, -wrist_y, sh_z + rise])
+            ur, fr = _ik(b.shoulder("R"), tr, s.upper_arm, s.forearm, np.array([0.3, -0.2, -1.0]))
+            ul, fl = _ik(b.shoulder("L"), tl, s.upper_arm, s.forearm, np.array([0.3, 0.2, -1.0]))
             # The trunk turns a little with the arm that reaches further forward.
             p = _pose(_arm_from_dirs(ur, fr, -30.0, 40.0), _arm_from_dirs(ul, fl, 30.0, -40.0), yaw=2.0)
             if self.clearance(p) >= 0.008:
@@ -720,8 +746,8 @@ class _Poses:
         for p in np.arange(0.0, 45.0, 0.5):
             R = _rotations(np.array(yaw), np.array(p), np.array(roll))
             local = R.T @ (target_w - hip)
-            if np.linalg.norm(local - b.shoulder("R")) <= 0.88 * s.reach():
-                pitch = min(45.0, p + 4.0)
+            if np.linalg.norm(local - b.shoulder("R")) <= 0.92 * s.reach():
+                pitch = min(45.0, p + 2.0)
                 break
         R = _rotations(np.array(yaw), np.array(pitch), np.array(roll))
         local = R.T @ (target_w - hip)
@@ -733,7 +759,7 @@ class _Poses:
         """Forearms horizontal, right on top, each hand at the other arm's elbow."""
         s, b = self.s, self.body
         grip = 0.045  # the wrist stops this short of the other elbow (the hand wraps it)
-        sep = float(np.clip(2.0 * s.forearm_radius + 0.004, 0.065, 0.09))
+        sep = float(np.clip(2.0 * s.forearm_radius + 0.006, 0.07, 0.088))
         sh_r, sh_l = b.shoulder("R"), b.shoulder("L")
         z_top = sh_r[2] - 0.09
         elbows = []
@@ -763,7 +789,10 @@ class _RepParams:
     hold_jitter: np.ndarray  # multiplicative, per key
 
 
-def _build_keys(action: int, P: _Poses, n_reps: int, rp: _RepParams, start_hold: float, walk: _Walk | None) -> list[_Key]:
+def _build_keys(
+    action: int, P: _Poses, n_reps: int, rp: _RepParams, start_hold: float, walk: _Walk | None
+) -> list[_Key]:
+    """The script of key poses for ``n_reps`` repetitions of ``action`` (thesis section 4.2)."""
     sides = ["R", "L"] if rp.first_side == "R" else ["L", "R"]
     keys: list[_Key] = []
     jit = iter(rp.hold_jitter)
@@ -773,12 +802,17 @@ def _build_keys(action: int, P: _Poses, n_reps: int, rp: _RepParams, start_hold:
 
     if walk is not None:
         # Walk in facing the way we go, turn to the table while slowing down, then raise the arms.
-        turn_start = max(0.0, walk.duration - 0.8)
+        turn_start = max(0.0, walk.duration - 1.0)
         facing = P.hanging.copy()
         facing[YAW] = walk.heading_deg
         keys.append(_Key(pose=facing, label="walk"))
         keys.append(_Key(pose=facing, dur=max(turn_start, 1e-3), label="walk"))
-        keys.append(_Key(pose=P.hanging, dur=walk.duration + 0.35 - turn_start, label="arrive"))
+        keys.append(_Key(pose=P.hanging, dur=walk.duration + 0.2 - turn_start, label="arrive"))
+        # Raise the arms sideways first, so the hands come up clear of the table edge.
+        lift = P.hanging.copy()
+        lift[R_ARM] = (-85.0, -30.0, -60.0, -50.0)
+        lift[L_ARM] = _mirror_arm((-85.0, -30.0, -60.0, -50.0))
+        add(lift, label="lift", via=True)
         add(P.start, hold=start_hold, label="start")
     else:
         keys.append(_Key(pose=P.start, hold=start_hold, label="start"))
@@ -829,7 +863,7 @@ def _build_keys(action: int, P: _Poses, n_reps: int, rp: _RepParams, start_hold:
         for r in range(n_reps):
             add(_sided(P.crossed(rp.amp[r], rp.amp2[r], 0.3), side_of(r)), 0.0, "approach", via=True, rep=r)
             add(_sided(P.crossed(rp.amp[r], rp.amp2[r]), side_of(r)), 0.25, "cross", rep=r)
-            add(P.opened(rp.amp[r] + 38.0), 0.15, "open", rep=r)
+            add(P.opened(rp.amp[r] + 35.0), 0.15, "open", rep=r)
     else:
         raise ValueError(f"action must be 1..6, got {action}")
     add(P.start, 0.5, "start")
@@ -841,11 +875,11 @@ def _rep_params(action: int, rng: np.random.Generator, n_max: int = 4) -> _RepPa
     if action == 1:
         amp, amp2 = rng.uniform(28.0, 40.0, n_max), np.zeros(n_max)
     elif action in (2, 6):
-        amp, amp2 = rng.uniform(10.0, 16.0, n_max), rng.uniform(38.0, 48.0, n_max)
+        amp, amp2 = rng.uniform(10.0, 16.0, n_max), rng.uniform(0.05, 0.09, n_max)
     elif action == 3:
-        amp, amp2 = rng.uniform(0.56, 0.64, n_max), np.zeros(n_max)
+        amp, amp2 = rng.uniform(0.77, 0.84, n_max), np.zeros(n_max)
     elif action == 4:
-        amp, amp2 = rng.uniform(0.47, 0.56, n_max), rng.uniform(0.17, 0.24, n_max)
+        amp, amp2 = rng.uniform(0.47, 0.53, n_max), rng.uniform(0.17, 0.24, n_max)
     else:
         amp, amp2 = np.zeros(n_max), np.zeros(n_max)
     side = "R" if rng.random() < 0.5 else "L"
@@ -867,8 +901,8 @@ def action_motion(
     at 5 Hz whatever ``fps`` (so 30 Hz gives the same motion with 6x the frames) and ``n_frames``
     becomes that duration times ``fps``. The action is repeated 2-4 times (seeded, as many as fit
     at human speed); the same (subject, action, seed, duration) gives the same motion.
-    Raises ``ValueError`` for an unknown action, a non-positive fps or too few frames, and
-    ``KeyError`` if ``n_frames`` is omitted for a subject id not in Table 4.1.
+    A subject id not in Table 4.1 (e.g. from ``make_subject``) gets the action's average count.
+    Raises ``ValueError`` for an unknown action, a non-positive fps or fewer than 2 frames.
     """
     if action not in ACTIONS:
         raise ValueError(f"action must be one of {ACTIONS}, got {action}")
@@ -876,8 +910,8 @@ def action_motion(
         raise ValueError(f"fps must be positive, got {fps}")
     if n_frames is None:
         count = FRAME_COUNTS.get((subject.id, action))
-        if count is None:
-            raise KeyError(f"no Table 4.1 frame count for subject {subject.id}; pass n_frames")
+        if count is None:  # a body of our own: the action's average length
+            count = round(np.mean([n for (_, a), n in FRAME_COUNTS.items() if a == action]))
         duration = count / THESIS_FPS
         n_frames = int(round(duration * fps))
     else:
@@ -891,7 +925,7 @@ def action_motion(
     rp = _rep_params(action, rng)
     start_hold = rng.uniform(0.8, 1.3) if action != 6 else rng.uniform(0.5, 0.9)
     sway = _Sway(
-        amp_y=rng.uniform(0.006, 0.011),
+        amp_y=rng.uniform(0.005, 0.009),
         period_y=rng.uniform(5.0, 8.0),
         phase_y=rng.uniform(0, 2 * np.pi),
         amp_x=rng.uniform(0.002, 0.005),
@@ -905,7 +939,7 @@ def action_motion(
     if action == 6:
         sx, sy = subject.station
         walk = _Walk(
-            start=(-0.10 + rng.uniform(-0.03, 0.03), 1.5 + rng.uniform(-0.05, 0.1)),
+            start=(-0.22 + rng.uniform(-0.03, 0.03), 1.5 + rng.uniform(-0.05, 0.1)),
             end=(sx, sy),
             speed=rng.uniform(0.85, 1.0),
             t_up=0.7,

@@ -16,6 +16,7 @@ from ..joints import CHEST, HEAD, L_ELBOW, L_SHOULDER, L_WRIST, NECK, R_ELBOW, R
 from . import labels as L
 from .materials import FIRST_CLOTHES, INDEX
 from .primitives import Primitive, capsule, ellipsoid, sphere
+from .scene import TABLE_TOP, TABLE_X, TABLE_Y
 
 
 @dataclass(frozen=True)
@@ -152,8 +153,14 @@ def person_primitives(j: np.ndarray, subject, clothing: Clothing, t: float) -> l
         fore_mat = shirt if (clothing.long_sleeves or clothing.gown) else skin
         prims.append(capsule(b, cuff, rf, lf, fore_mat))
         prims.append(capsule(cuff, c, s.forearm_radius * (1.12 if clothing.gown else 0.92), lf, glove))
-        # hand: a flat ellipsoid continuing the forearm
+        # hand: a flat ellipsoid continuing the forearm, laid flat when it rests on the table
         d = fb / max(flen, 1e-6)
         hc = c + d * (0.5 * s.hand_length)
+        if hc[2] < TABLE_TOP + 0.03 and TABLE_X[0] < hc[0] < TABLE_X[1] and abs(hc[1]) < TABLE_Y[1]:
+            flat = np.array([d[0], d[1], 0.0])
+            if np.linalg.norm(flat) > 1e-6:
+                d = flat / np.linalg.norm(flat)
+                hc = c + d * (0.5 * s.hand_length)
+                hc[2] = max(hc[2], TABLE_TOP + 0.022 * g)
         prims.append(ellipsoid(hc, (0.5 * s.hand_length, 0.046 * g, 0.022 * g), lh, glove, _bone_frame(c, c + d)))
     return prims

@@ -193,34 +193,48 @@ def _box_exit_normal(g, ox, oy, oz, lx, ly, lz, t, out_n):
 
 
 @njit(cache=True)
-def _rects(bsphere, fx, fy, cx, cy, W, H):
-    """Conservative pixel rectangle [u0, u1) x [v0, v1) of each bounding sphere."""
+def _sphere_rect(x, y, z, r, fx, fy, cx, cy, W, H, out):
+    """Union ``out`` (u0, u1, v0, v1) with the conservative pixel rectangle of a sphere."""
+    if not np.isfinite(r) or z - r <= NEAR:
+        if z + r > NEAR:  # straddles the camera plane: the whole image
+            out[0] = 0
+            out[1] = W
+            out[2] = 0
+            out[3] = H
+        return
+    zn = z - r
+    zf = z + r
+    umin = min((x - r) / zn, (x - r) / zf) * fx + cx
+    umax = max((x + r) / zn, (x + r) / zf) * fx + cx
+    vmin = min((y - r) / zn, (y - r) / zf) * fy + cy
+    vmax = max((y + r) / zn, (y + r) / zf) * fy + cy
+    out[0] = min(out[0], max(0, min(W, int(math.floor(umin)))))
+    out[1] = max(out[1], max(0, min(W, int(math.ceil(umax)) + 1)))
+    out[2] = min(out[2], max(0, min(H, int(math.floor(vmin)))))
+    out[3] = max(out[3], max(0, min(H, int(math.ceil(vmax)) + 1)))
+
+
+@njit(cache=True)
+def _rects(kind, geom, bsphere, fx, fy, cx, cy, W, H):
+    """Conservative pixel rectangle [u0, u1) x [v0, v1) of each primitive (empty: u0 >= u1).
+
+    A capsule's image is the convex hull of its two end spheres' images, so the union of their
+    rectangles bounds it much more tightly than its bounding sphere does.
+    """
     n = bsphere.shape[0]
     out = np.zeros((n, 4), dtype=np.int64)
     for i in range(n):
-        x, y, z, r = bsphere[i, 0], bsphere[i, 1], bsphere[i, 2], bsphere[i, 3]
-        if not np.isfinite(r) or z - r <= NEAR:
-            if z + r <= NEAR:
-                out[i, 0] = 0
-                out[i, 1] = 0
-                out[i, 2] = 0
-                out[i, 3] = 0
-            else:
-                out[i, 0] = 0
-                out[i, 1] = W
-                out[i, 2] = 0
-                out[i, 3] = H
-            continue
-        zn = z - r
-        zf = z + r
-        umin = min((x - r) / zn, (x - r) / zf) * fx + cx
-        umax = max((x + r) / zn, (x + r) / zf) * fx + cx
-        vmin = min((y - r) / zn, (y - r) / zf) * fy + cy
-        vmax = max((y + r) / zn, (y + r) / zf) * fy + cy
-        out[i, 0] = max(0, min(W, int(math.floor(umin))))
-        out[i, 1] = max(0, min(W, int(math.ceil(umax)) + 1))
-        out[i, 2] = max(0, min(H, int(math.floor(vmin))))
-        out[i, 3] = max(0, min(H, int(math.ceil(vmax)) + 1))
+        out[i, 0] = W
+        out[i, 1] = 0
+        out[i, 2] = H
+        out[i, 3] = 0
+        if kind[i] == CAPSULE:
+            g = geom[i]
+            _sphere_rect(g[0], g[1], g[2], g[6], fx, fy, cx, cy, W, H, out[i])
+            _sphere_rect(g[3], g[4], g[5], g[6], fx, fy, cx, cy, W, H, out[i])
+        else:
+            b = bsphere[i]
+            _sphere_rect(b[0], b[1], b[2], b[3], fx, fy, cx, cy, W, H, out[i])
     return out
 
 
@@ -236,7 +250,7 @@ def _cast(kind, geom, rects, fx, fy, cx, cy, depth, prim, normal, offset):
                 continue
             g = geom[i]
             k = kind[i]
-            for u in range(rects[i, 0], rects[i, 1]):
+            for u in range(rects[i, 0], rects[i, 1]):  # empty when u0 >= u1
                 dx = (u - cx) / fx
                 t = _hit(k, g, dx, dy, 1.0, nbuf)
                 if t < depth[v, u]:
@@ -273,7 +287,7 @@ def raycast_into(hits: Hits, scene_cam: PackedScene, fx: float, fy: float, cx: f
     if len(scene_cam) == 0:
         return hits
     H, W = hits.depth.shape
-    rects = _rects(scene_cam.bsphere, fx, fy, cx, cy, W, H)
+    rects = _rects(scene_cam.kind, scene_cam.geom, scene_cam.bsphere, fx, fy, cx, cy, W, H)
     _cast(scene_cam.kind, scene_cam.geom, rects, fx, fy, cx, cy, hits.depth, hits.prim,
           hits.normal, offset)
     return hits

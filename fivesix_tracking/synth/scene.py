@@ -2,7 +2,8 @@
 
 Static parts are packed once (and cached per camera by the renderer); tools and the robot
 move, so they are rebuilt each instant. Layout in the workcell frame (metres): the clinician
-stands at the origin facing +X; the operating table's near edge is at x = 0.28, its top at
+stands at the origin facing +X; the operating table's near edge is at x = 0.19 (the gown
+touches it), its top at
 0.90 m; the ceiling robot hangs above the table; walls behind the station (x = -0.75), at the
 far end (x = 2.35) and at -Y (y = -1.40); the +Y side is open (action 6 walks in from there).
 """
@@ -18,7 +19,7 @@ from .materials import INDEX
 from .primitives import Primitive, box, capsule, ellipsoid, plane, sphere
 
 TABLE_TOP = 0.90
-TABLE_X = (0.28, 0.88)
+TABLE_X = (0.19, 0.79)
 TABLE_Y = (-1.0, 1.0)
 
 

@@ -92,8 +92,7 @@ def _depth_kernel(z_true, normals, albedo, rays, key, offset_mm, k_mm, smin_mm, 
             mm = zm * 1000.0 + approx_normal(h2) * sigma + offset_mm
             # weak return: soft threshold on the signal
             x = (sig - sig_min) / (0.25 * sig_min)
-            p_weak = 1.0 / (1.0 + math.exp(min(x, 50.0)))
-            if u16(h1, 2) < p_weak:
+            if x < 12.0 and u16(h1, 2) < 1.0 / (1.0 + math.exp(x)):
                 continue
             g = min(max((graze_hi - c) / (graze_hi - graze_lo), 0.0), 1.0)
             if u16(h1, 3) < g * g:

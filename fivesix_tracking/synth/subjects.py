@@ -15,7 +15,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..joints import CHEST, HEAD, L_ELBOW, L_SHOULDER, L_WRIST, N_JOINTS, NECK, R_ELBOW, R_SHOULDER, R_WRIST
+from ..joints import (
+    CHEST,
+    HEAD,
+    L_ELBOW,
+    L_SHOULDER,
+    L_WRIST,
+    N_JOINTS,
+    NECK,
+    R_ELBOW,
+    R_SHOULDER,
+    R_WRIST,
+)
 
 CHEST_FRACTION = 0.74
 NECK_FRACTION = 0.82

@@ -7,6 +7,8 @@ Deterministic for a given seed.
 
 from __future__ import annotations
 
+import time
+from collections import defaultdict
 from dataclasses import dataclass, field
 from typing import Iterator
 
@@ -110,6 +112,14 @@ class Workcell:
         self.robot_phase = float(r.uniform(0, 2 * np.pi))
         self.tools0 = initial_tools(r)
         self._views = [self._make_view(c, clk, r) for c, clk in zip(self.rig, self.clocks)]
+        #: accumulated seconds per rendering stage (for bench/), and the frames they cover
+        self.stage_s: dict[str, float] = defaultdict(float)
+        self.frames_rendered = 0
+
+    def _tick(self, stage: str, t0: float) -> float:
+        t1 = time.perf_counter()
+        self.stage_s[stage] += t1 - t0
+        return t1
 
     # -- per-camera constants -------------------------------------------------------------
     def _make_view(self, cam: SimCamera, clock: CameraClock, r: np.random.Generator) -> _View:
@@ -149,8 +159,11 @@ class Workcell:
     def _camera_frame(self, view: _View, cam_index: int, i: int, tools, r: np.random.Generator):
         ft = frame_times(i, self.seq.fps, view.clock, r, self.timing)
         intr: Intrinsics = view.cam.intrinsics
+        t0 = time.perf_counter()
         dyn_d = self._dynamic(ft.t_depth, tools)
+        t0 = self._tick("scene", t0)
         hd = self._render(view.static_depth, dyn_d, view.T_cam_world, intr.K)
+        t0 = self._tick("raycast", t0)
         labs, albedo, _ = self._per_prim(dyn_d)
         labels = labs[hd.prim]  # index -1 picks the trailing NONE / 0.0
         depth = measure_depth(hd.depth, hd.normal, albedo[hd.prim], view.rays,
@@ -158,15 +171,19 @@ class Workcell:
                               residual_bias_mm=view.residual_bias_mm,
                               depth_shift_mm=view.cam.calib.depth_shift_mm,
                               bridge_applies_shift=self.bridge_applies_shift, model=self.depth_model)
+        t0 = self._tick("depth_model", t0)
         # colour: the scene at the colour camera's own time, from its own pose
         dyn_c = self._dynamic(ft.t_colour, tools)
+        t0 = self._tick("scene", t0)
         hc = self._render(view.static_colour, dyn_c, view.T_colour_world, view.colour_K)
+        t0 = self._tick("raycast", t0)
         _, _, colours = self._per_prim(dyn_c)
         R_wc = invert(view.T_colour_world)[:3, :3]
         colour_img = shade(hc.prim, hc.normal, colours, R_wc, view.lighting,
                            make_key(self.seq.seed, i, cam_index, 1))
         cal = view.cam.calib
         colour = register_colour(depth, intr, colour_img, hc.depth, view.colour_K, cal.color_R, cal.color_t)
+        self._tick("colour_model", t0)
         frame = CameraFrame(view.cam.name, intr, depth, colour, labels, ft.depth, ft.colour, ft.points)
         return frame, ft
 
@@ -190,6 +207,7 @@ class Workcell:
                 times.append(ft.t_depth)
             t = float(np.mean(times))
             j = self.joints_at(t)
+            self.frames_rendered += 1
             yield WorkcellFrame(i, t, EPOCH_NS + int(round(t * 1e9)), j, observed_flags(cams), cams)
 
 

@@ -1,0 +1,56 @@
+"""Render-time benchmark of the synthetic workcell: prints JSON.
+
+    .venv/bin/python bench/render_bench.py [--frames N] [--subject S --action A] [--size]
+
+Reports ms per four-camera frame (total and per stage) after a warm-up frame (numba compile),
+and with --size the bag bytes per frame with and without points (one short sequence written to
+a temporary directory) and the projected size of the whole 5six dataset (2398 frames).
+"""
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+from fivesix_tracking.synth.dataset import sequence
+from fivesix_tracking.synth.output import write_sequence
+from fivesix_tracking.synth.workcell import Workcell
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--frames", type=int, default=20)
+    ap.add_argument("--subject", type=int, default=1)
+    ap.add_argument("--action", type=int, default=2)
+    ap.add_argument("--size", action="store_true")
+    a = ap.parse_args()
+    wc = Workcell(sequence(a.subject, a.action, n_frames=a.frames + 1))
+    it = wc.frames()
+    next(it)  # warm-up: numba compile / cache load
+    wc.stage_s.clear()
+    t0 = time.perf_counter()
+    n = sum(1 for _ in it)
+    wall = time.perf_counter() - t0
+    out = {
+        "benchmark": "render",
+        "sequence": wc.seq.name,
+        "cameras": len(wc.rig),
+        "frames": n,
+        "ms_per_frame": round(1000 * wall / n, 1),
+        "stage_ms_per_frame": {k: round(1000 * v / n, 1) for k, v in sorted(wc.stage_s.items())},
+        "target_ms_per_frame": 100,
+    }
+    if a.size:
+        with tempfile.TemporaryDirectory() as d:
+            k = min(a.frames, 10)
+            s_np = write_sequence(Workcell(sequence(a.subject, a.action, n_frames=k)), Path(d) / "np", points=False)
+            s_p = write_sequence(Workcell(sequence(a.subject, a.action, n_frames=k)), Path(d) / "p", points=True)
+        out["bag_mb_per_frame_no_points"] = round(s_np["bag_bytes"] / k / 1e6, 2)
+        out["bag_mb_per_frame_with_points"] = round(s_p["bag_bytes"] / k / 1e6, 2)
+        out["dataset_5six_gb_no_points"] = round(s_np["bag_bytes"] / k * 2398 / 1e9, 1)
+    print(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
