@@ -114,5 +114,62 @@ def test_write_sequence(tmp_path):
     assert all(c.segmentation == "colour" for c in cams)
     body = yaml.safe_load((tmp_path / "seq" / "body.yaml").read_text())
     assert set(body["joints"]) == {"chest", "neck", "head", "right_shoulder", "left_shoulder"}
-    assert not (tmp_path / "seq" / "bag" / "points").exists()
     assert len(JOINT_NAMES) == 9
+
+
+def test_observed_flags_need_enough_limb_pixels_with_depth():
+    from fivesix_tracking.camera import Intrinsics
+    from fivesix_tracking.frames import CameraFrame, StreamTime
+    from fivesix_tracking.synth.workcell import OBSERVED_MIN_PIXELS, observed_flags
+
+    intr = Intrinsics(365.0, 365.0, 256.0, 212.0)
+    lab = np.zeros((424, 512), np.uint8)
+    lab[:100, :100] = L.TORSO
+    lab[200:210, 0:10] = L.R_FOREARM  # 100 px of right forearm ...
+    depth = np.full((424, 512), 1500, np.uint16)
+    depth[205:210, 0:10] = 0  # ... of which 50 have depth
+    t = StreamTime(1, 2)
+    f = CameraFrame("kinect2_1", intr, depth, np.zeros((424, 512, 3), np.uint8), lab, t, t, t)
+    obs = observed_flags([f], min_pixels=60)
+    assert obs[0] and not obs[5] and not obs[4]  # chest seen; wrist has 50 < 60 valid pixels
+    assert observed_flags([f], min_pixels=40)[5]
+    dropped = CameraFrame("kinect2_1", intr, depth, f.color, lab, None, t, t)
+    assert not observed_flags([dropped]).any()  # a dropped depth frame shows nothing
+    assert OBSERVED_MIN_PIXELS > 0
+
+
+def test_motion_csv_drives_the_body_with_its_bone_lengths(tmp_path):
+    from fivesix_tracking.cli import main
+    from fivesix_tracking.synth.actions import action_motion
+    from fivesix_tracking.synth.motion_csv import write_motion_csv
+    from fivesix_tracking.synth.subjects import make_subject
+
+    long_arms = make_subject(200, 1.80, upper_arm=0.36, forearm=0.27)
+    m = action_motion(long_arms, 1, n_frames=10)
+    t = np.linspace(0, m.duration, 21)
+    write_motion_csv(tmp_path / "m.csv", t, m.joints(t))
+    seq = sequence(motion_csv=tmp_path / "m.csv")
+    assert seq.subject.upper_arm == pytest.approx(0.36, abs=1e-4)
+    assert seq.subject.forearm == pytest.approx(0.27, abs=1e-4)
+    assert seq.n_frames == int(m.duration * 5) + 1
+    out = tmp_path / "out"
+    assert main(["synth", "--motion", str(tmp_path / "m.csv"), "--frames", "2", "--no-points", "--out", str(out)]) == 0
+    _, j, _ = read_groundtruth(out / "groundtruth.csv")
+    # the ground truth follows the file (interpolated at the frames' capture times)
+    np.testing.assert_allclose(j[0], m.joints(0.0), atol=0.03)
+
+
+def test_dataset_command_writes_one_directory_per_sequence(tmp_path):
+    from fivesix_tracking.cli import main
+
+    out = tmp_path / "5six"
+    assert main(["synth", "--dataset", "5six", "--subjects", "2", "--actions", "5-6", "--frames", "1",
+                 "--out", str(out)]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["s2_a5", "s2_a6"]
+    from fivesix_tracking.bag import topics
+
+    names = topics(out / "s2_a5" / "bag")
+    assert "/kinect2_1/sd/image_depth_rect" in names
+    assert not any(t.endswith("sd/points") for t in names)  # a dataset leaves the clouds out
+    cams = load_cameras(out / "s2_a6" / "workcell.yaml")
+    assert all(c.segmentation == "background" for c in cams)

@@ -46,6 +46,11 @@ class Clothing:
         return c, colours
 
 
+def _cross(a, b) -> np.ndarray:
+    # np.cross is ~10x slower than this on single 3-vectors, and it runs ~20 times a primitive build
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def torso_frame(j: np.ndarray) -> np.ndarray:
     """World->torso rotation (rows: forward x, left y, up z) from the shoulders and the spine."""
     y = j[L_SHOULDER] - j[R_SHOULDER]
@@ -53,7 +58,7 @@ def torso_frame(j: np.ndarray) -> np.ndarray:
     up = j[NECK] - j[CHEST]
     z = up - np.dot(up, y) * y
     z = z / np.linalg.norm(z)
-    x = np.cross(y, z)
+    x = _cross(y, z)
     return np.stack([x, y, z])
 
 
@@ -62,9 +67,9 @@ def _bone_frame(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     x = b - a
     x = x / np.linalg.norm(x)
     helper = np.array([0.0, 0.0, 1.0]) if abs(x[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    y = np.cross(helper, x)
+    y = _cross(helper, x)
     y /= np.linalg.norm(y)
-    z = np.cross(x, y)
+    z = _cross(x, y)
     return np.stack([x, y, z])
 
 

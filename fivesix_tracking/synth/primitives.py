@@ -93,28 +93,30 @@ class PackedScene:
         )
 
 
-def _bounding_sphere(p: Primitive) -> np.ndarray:
-    g = p.geom
-    if p.kind == SPHERE:
-        return np.array([*g[0:3], g[6]])
-    if p.kind == CAPSULE:
-        c = 0.5 * (g[0:3] + g[3:6])
-        return np.array([*c, 0.5 * np.linalg.norm(g[3:6] - g[0:3]) + g[6]])
-    if p.kind == BOX:
-        return np.array([*g[0:3], np.linalg.norm(g[12:15])])
-    if p.kind == ELLIPSOID:
-        return np.array([*g[0:3], np.max(g[12:15])])
-    return np.array([*g[0:3], np.inf])
+def _bounding_spheres(kind: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """(n, 4) centre and radius enclosing each primitive (radius inf for planes)."""
+    bs = np.empty((len(kind), 4))
+    bs[:, 0:3] = g[:, 0:3]
+    bs[:, 3] = np.inf
+    sp = kind == SPHERE
+    bs[sp, 3] = g[sp, 6]
+    cap = kind == CAPSULE
+    bs[cap, 0:3] = 0.5 * (g[cap, 0:3] + g[cap, 3:6])
+    bs[cap, 3] = 0.5 * np.linalg.norm(g[cap, 3:6] - g[cap, 0:3], axis=1) + g[cap, 6]
+    bx = kind == BOX
+    bs[bx, 3] = np.linalg.norm(g[bx, 12:15], axis=1)
+    el = kind == ELLIPSOID
+    bs[el, 3] = np.max(g[el, 12:15], axis=1)
+    return bs
 
 
 def pack(prims: list[Primitive]) -> PackedScene:
     n = len(prims)
-    kind = np.array([p.kind for p in prims], dtype=np.int32).reshape(n)
+    kind = np.fromiter((p.kind for p in prims), dtype=np.int32, count=n)
     geom = np.array([p.geom for p in prims], dtype=np.float64).reshape(n, GEOM_SIZE)
-    bs = np.array([_bounding_sphere(p) for p in prims], dtype=np.float64).reshape(n, 4)
-    label = np.array([p.label for p in prims], dtype=np.uint8).reshape(n)
-    material = np.array([p.material for p in prims], dtype=np.int32).reshape(n)
-    return PackedScene(kind, geom, bs, label, material)
+    label = np.fromiter((p.label for p in prims), dtype=np.uint8, count=n)
+    material = np.fromiter((p.material for p in prims), dtype=np.int32, count=n)
+    return PackedScene(kind, geom, _bounding_spheres(kind, geom), label, material)
 
 
 def to_camera(scene: PackedScene, T_cam_world: np.ndarray) -> PackedScene:
