@@ -87,7 +87,10 @@ def person_primitives(j: np.ndarray, subject, clothing: Clothing, t: float) -> l
     shirt = clothing.shirt_material
     skin = INDEX["skin"]
     glove = INDEX["glove"] if clothing.gown else skin
-    infl = 1.0 + (0.10 if clothing.gown else 0.03) * loose  # cloth stands off the body
+    infl = 1.0 + (0.10 if clothing.gown else 0.03) * loose  # cloth stands off the torso
+    # a loose sleeve rests on top of the arm (gravity) and hangs below it: the round part is
+    # barely wider than the arm, the slack is the fold added under the upper arm
+    sleeve = 1.0 + (0.03 if clothing.gown else 0.01) * loose
     prims: list[Primitive] = []
 
     chest = j[CHEST]
@@ -127,8 +130,8 @@ def person_primitives(j: np.ndarray, subject, clothing: Clothing, t: float) -> l
         (L_SHOULDER, L_ELBOW, L_WRIST, L.L_UPPER_ARM, L.L_FOREARM, L.L_HAND),
     ):
         a, b, c = j[sh], j[el], j[wr]
-        ru = s.upper_arm_radius * infl
-        rf = s.forearm_radius * (infl if clothing.long_sleeves else 1.0)
+        ru = s.upper_arm_radius * sleeve
+        rf = s.forearm_radius * (sleeve if clothing.long_sleeves else 1.0)
         sleeve_u = shirt
         # upper arm: shoulder ball + capsule; short sleeves end half way down
         prims.append(sphere(a, ru * 1.1, lu, shirt))

@@ -37,15 +37,28 @@ def gt_row(f: WorkcellFrame) -> list:
     return [f"{f.stamp_ns * 1e-9:.6f}"] + [f"{x:.5f}" for x in f.joints.reshape(-1)] + [int(o) for o in f.observed]
 
 
+def start_pose_time(motion) -> float:
+    """When the sequence first holds the thesis start pose (0 unless the person walks in first)."""
+    labels = getattr(motion, "key_labels", None)
+    if labels:
+        for lab, t in zip(labels, motion.key_times):
+            if lab == "start":
+                return float(t)
+    return 0.0
+
+
 def measured_body(wc: Workcell, error_m: float = 0.02) -> dict:
-    """What a person measuring the subject by hand in a first frame would write (thesis 3.3.4):
-    chest, neck, head and shoulders of frame 0 with about 2 cm of error each."""
+    """What a person measuring the subject by hand would write (thesis 3.3.4): chest, neck, head
+    and shoulders, about 2 cm off each, in the first frame of the start pose (for action 6,
+    where the person walks in first, at the position reached at the table, as the thesis did).
+    ``start_t`` is that time: the thesis's manual start frame."""
     r = np.random.default_rng([wc.seq.seed, 104729])
-    j = wc.joints_at(0.0)
+    t0 = start_pose_time(wc.seq.motion)
+    j = wc.joints_at(t0)
     names = JOINT_NAMES
     body = {n: [round(float(x), 4) for x in j[i] + r.normal(0, error_m / np.sqrt(3), 3)]
             for i, n in enumerate(names) if n in ("chest", "neck", "head", "right_shoulder", "left_shoulder")}
-    return {"subject": wc.seq.meta.get("subject"), "joints": body, "error_m": error_m}
+    return {"subject": wc.seq.meta.get("subject"), "joints": body, "error_m": error_m, "start_t": round(t0, 3)}
 
 
 def write_sequence(wc: Workcell, out: str | Path, *, points: bool = True, progress=None) -> dict:

@@ -1,0 +1,66 @@
+"""Cross-camera sets that tolerate a missing camera."""
+
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from fivesix_tracking.set_assembler import SetAssembler, SetAssemblerError
+
+MS = 1_000_000
+CAMS = ["k1", "k2", "k3", "k4"]
+
+
+def feed(a, msgs):
+    out = []
+    for i, (cam, stamp) in enumerate(msgs):
+        out += a.add(cam, stamp, i)
+    return out + a.flush()
+
+
+def test_complete_sets_come_out_at_once():
+    a = SetAssembler(CAMS, slop_ns=100 * MS, timeout_ns=200 * MS)
+    got = []
+    for i, c in enumerate(CAMS):
+        got += a.add(c, 1000 * MS + i * 7 * MS, c)
+        assert (len(got) == 1) == (i == 3)
+    assert set(got[0].members) == set(CAMS)
+    assert got[0].stamp_ns == 1000 * MS + int(10.5 * MS)
+
+
+def test_a_missing_camera_times_out_into_a_partial_set():
+    a = SetAssembler(CAMS, slop_ns=100 * MS, timeout_ns=200 * MS)
+    msgs = [(c, 0) for c in CAMS[:3]]  # k4 dropped its frame
+    msgs += [(c, 200 * MS + 3 * MS) for c in CAMS]
+    msgs += [(c, 400 * MS) for c in CAMS]
+    sets = feed(a, msgs)
+    assert [len(s.members) for s in sets] == [3, 4, 4]
+    assert [s.anchor_ns for s in sets] == [0, 203 * MS, 400 * MS]
+
+
+def test_unknown_camera_and_bad_config():
+    with pytest.raises(SetAssemblerError):
+        SetAssembler(["a", "a"], 1, 1)
+    with pytest.raises(SetAssemblerError):
+        SetAssembler(["a"], 0, 1)
+    a = SetAssembler(CAMS, 100, 100)
+    with pytest.raises(SetAssemblerError, match="unknown camera"):
+        a.add("k9", 0, None)
+
+
+def test_late_message_is_dropped_not_reordered():
+    a = SetAssembler(CAMS, slop_ns=100 * MS, timeout_ns=0)
+    sets = feed(a, [(c, 1000 * MS) for c in CAMS] + [("k1", 900 * MS)])
+    assert len(sets) == 1 and a.dropped_late == 1
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from(CAMS), st.integers(0, 3000)), min_size=1, max_size=80))
+def test_sets_are_ordered_disjoint_and_within_slop(msgs):
+    a = SetAssembler(CAMS, slop_ns=50 * MS, timeout_ns=100 * MS)
+    sets = feed(a, [(c, t * MS) for c, t in msgs])
+    used = [m for s in sets for _, m in s.members.values()]
+    assert len(used) == len(set(used))
+    for s in sets:
+        stamps = [st_ for st_, _ in s.members.values()]
+        assert max(stamps) - min(stamps) <= 2 * a.slop_ns
+    anchors = [s.anchor_ns for s in sets]
+    assert anchors == sorted(anchors)
