@@ -33,6 +33,8 @@ class CameraFrame:
     depth_time: StreamTime | None
     color_time: StreamTime | None
     points_time: StreamTime | None
+    # the noise-free depth of the first surface hit (mm, 0 = nothing; ground truth for scoring)
+    true_depth: np.ndarray | None = None
 
     @property
     def frame_id(self) -> str:

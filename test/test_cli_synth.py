@@ -26,11 +26,11 @@ def bag(tmp_path_factory) -> Path:
 
 def test_topics_types_and_layout(bag: Path):
     expected = {"sd/image_depth_rect": (np.uint16, 1), "sd/image_color_rect": (np.uint8, 3),
-                "labels": (np.uint8, 1)}
+                "labels": (np.uint8, 1), "groundtruth/kinect2_1/depth": (np.uint16, 1)}
     last_stamp: dict[str, int] = {}
     with Reader(bag / "bag") as r:
         seen = {c.topic for c in r.connections}
-    assert len(seen) == 4 * 5 and all(t.startswith(("/kinect2_", "/groundtruth/kinect2_")) for t in seen)
+    assert len(seen) == 4 * 6 and all(t.startswith(("/kinect2_", "/groundtruth/kinect2_")) for t in seen)
     with open_bag(bag / "bag") as r:
         for rec in r.messages():
             stamp = rec.stamp_ns

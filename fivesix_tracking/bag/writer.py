@@ -10,6 +10,7 @@ topic                        type                       stream time   QoS offere
 ``/B/sd/image_color_rect``   sensor_msgs/Image bgr8     color_time    sensor data
 ``/B/sd/points``             sensor_msgs/PointCloud2    points_time   sensor data
 ``/groundtruth/B/labels``    sensor_msgs/Image mono8    depth_time    reliable, keep last 10
+``/groundtruth/B/depth``     sensor_msgs/Image 16UC1    depth_time    reliable, keep last 10
 ===========================  =========================  ============  =====================
 
 Header stamps are ``StreamTime.stamp_ns``; bag log times are ``StreamTime.recv_ns``; a stream
@@ -80,6 +81,7 @@ class CameraTopics(NamedTuple):
     camera_info: str
     points: str
     labels: str
+    true_depth: str = ""
 
     @classmethod
     def for_camera(cls, base: str) -> "CameraTopics":
@@ -96,6 +98,7 @@ class CameraTopics(NamedTuple):
             camera_info=f"/{base}/sd/camera_info",
             points=f"/{base}/sd/points",
             labels=f"/groundtruth/{base}/labels",
+            true_depth=f"/groundtruth/{base}/depth",
         )
 
 
@@ -281,6 +284,10 @@ class SynthBagWriter:
                 topics.labels, IMAGE, self._image(header, labels, "mono8"), t, GROUNDTRUTH_QOS
             )
             n += 3
+            if frame.true_depth is not None:
+                true = self._checked(frame.true_depth, (h, w), np.uint16, topics.true_depth)
+                self._write(topics.true_depth, IMAGE, self._image(header, true, "16UC1"), t, GROUNDTRUTH_QOS)
+                n += 1
         if frame.color_time is not None or (self.points and frame.points_time is not None):
             color = self._checked(frame.color, (h, w, 3), np.uint8, topics.color)
             if frame.color_time is not None:

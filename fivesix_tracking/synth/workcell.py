@@ -184,7 +184,9 @@ class Workcell:
         cal = view.cam.calib
         colour = register_colour(depth, intr, colour_img, hc.depth, view.colour_K, cal.color_R, cal.color_t)
         self._tick("colour_model", t0)
-        frame = CameraFrame(view.cam.name, intr, depth, colour, labels, ft.depth, ft.colour, ft.points)
+        true_mm = np.where(np.isfinite(hd.depth), np.minimum(hd.depth * 1000.0, 65535.0), 0.0)
+        frame = CameraFrame(view.cam.name, intr, depth, colour, labels, ft.depth, ft.colour, ft.points,
+                            np.rint(true_mm).astype(np.uint16))
         return frame, ft
 
     def frames(self, start: int = 0, stop: int | None = None) -> Iterator[WorkcellFrame]:
