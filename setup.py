@@ -17,6 +17,7 @@ setup(
     package_data={"fivesix_tracking": ["data/*.yaml"]},
     include_package_data=True,
     install_requires=["setuptools", "numpy", "scipy", "numba", "pyyaml", "rosbags"],
+    extras_require={"plots": ["matplotlib"]},
     zip_safe=True,
     maintainer="fivesix_tracking developers",
     maintainer_email="fivesix@example.org",
@@ -26,6 +27,8 @@ setup(
     entry_points={
         "console_scripts": [
             "fivesix = fivesix_tracking.cli:main",
+            "player_node = fivesix_tracking.nodes.player_node:main",
+            "synthetic_workcell_node = fivesix_tracking.nodes.synthetic_workcell_node:main",
         ],
     },
 )

@@ -31,9 +31,13 @@ def _parse_ids(text: str, valid: tuple[int, ...], what: str) -> list[int]:
 
 
 def _progress(label: str):
+    tty = sys.stderr.isatty()
+
     def cb(i, n):
-        if sys.stderr.isatty() or i == n or i % 20 == 0:
+        if tty:
             print(f"\r{label}: frame {i}/{n}", end="\n" if i == n else "", file=sys.stderr, flush=True)
+        elif i == n:
+            print(f"{label}: {n} frames", file=sys.stderr, flush=True)
     return cb
 
 
@@ -108,6 +112,135 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_play(args: argparse.Namespace) -> int:
+    """Play a bag with the player node in this process (the node's exit code)."""
+    from .launcher import resolve_bag, yaml_str
+    from .nodes.player_node import main as player_main
+
+    ros = ["-p", f"bag:={yaml_str(str(resolve_bag(args.bag)))}", "-p", f"rate:={float(args.rate)!r}",
+           "-p", f"loop:={str(args.loop).lower()}", "-p", f"start_offset:={float(args.start)!r}",
+           "-p", f"publish_clock:={str(args.clock).lower()}"]
+    return player_main(["fivesix-play", "--ros-args", *ros, *args.ros_args])
+
+
+def cmd_launch(args: argparse.Namespace) -> int:
+    """Start the node graph (fivesix_tracking.launcher)."""
+    from .launcher import LaunchError, launch
+
+    source = "synthetic" if args.synthetic else "bag" if args.bag else "live"
+    try:
+        return launch(source, bag=args.bag, params_file=args.params_file,
+                      single_process=args.single_process, domain=args.domain)
+    except LaunchError as e:
+        print(f"fivesix launch: {e}", file=sys.stderr)
+        return 2
+
+
+def _eval_datas(args, progress_label=True):
+    """The detected sequences an eval asks for: bags, or the synthetic dataset (cached)."""
+    from .evaluation import FusedCache, detect_bag, detect_sequence
+    from .synth.dataset import dataset
+
+    cams = [f"kinect2_{k}" for k in args.cameras] if args.cameras else None
+    if args.bags:
+        return [detect_bag(b, cams) for b in args.bags]
+    seqs = dataset(fps=args.fps, subjects=args.subjects, actions=args.actions)
+    if args.frames:
+        for s in seqs:
+            s.n_frames = min(s.n_frames, args.frames)
+    cache = FusedCache(args.cache) if args.cache else None
+    out = []
+    for seq in seqs:
+        key = cache.key(seq, cams, None) if cache else None
+        d = cache.load(key) if cache else None
+        if d is None:
+            d = detect_sequence(seq, cameras=cams, progress=_progress(seq.name) if progress_label else None)
+            if cache:
+                cache.save(key, d)
+        out.append(d)
+    return out
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    from .evaluation import score, track_sequence
+    from .tracker.profiles import TrackerConfigError
+
+    if not args.bags and not args.dataset:
+        print("fivesix eval: give bag directories or --dataset 5six", file=sys.stderr)
+        return 2
+    if args.dataset and args.dataset != "5six":
+        print(f"fivesix eval: unknown dataset {args.dataset!r} (only '5six')", file=sys.stderr)
+        return 2
+    if args.stage == "detection":
+        from .evaluation import detection_scores
+
+        print(json.dumps(detection_scores(args), indent=1) if args.json else detection_scores(args, text=True))
+        return 0
+    overrides = {}
+    if args.particles is not None:
+        overrides["particles"] = args.particles
+    if args.noise is not None:
+        overrides["sigma_el"] = overrides["sigma_az"] = args.noise
+    try:
+        from .tracker.profiles import make_config
+
+        make_config(args.profile, **overrides)  # a bad value fails before any rendering
+        datas = _eval_datas(args, progress_label=not args.json)
+        if args.grid:
+            return _grid(args, datas)
+        outs = [track_sequence(d, args.profile, **overrides) for d in datas]
+    except TrackerConfigError as e:
+        print(f"fivesix eval: {e}", file=sys.stderr)
+        return 2
+    result = score(datas, outs)
+    result["profile"] = args.profile
+    result["config"] = {"particles": args.particles or 50, "noise": args.noise if args.noise is not None else 0.2,
+                        "cameras": args.cameras or [1, 2, 3, 4]}
+    if args.plot:
+        from .plots import write_eval_plots
+
+        result["plots"] = write_eval_plots(result, datas, outs, args.plot)
+    if args.json:
+        print(json.dumps(result, indent=1))
+    else:
+        _print_eval(result)
+    return 0
+
+
+def _grid(args, datas) -> int:
+    """Thesis Table 4.2: particles x motion noise on the same fused clouds."""
+    from .evaluation import score, track_sequence
+
+    rows = []
+    for n in (10, 30, 50):
+        for noise in (0.01, 0.1, 0.2, 0.3):
+            r = score(datas, [track_sequence(d, args.profile, particles=n, sigma_el=noise, sigma_az=noise)
+                              for d in datas])
+            rows.append({"particles": n, "noise": noise, "mean_error_mm": r["mean_error_mm"],
+                         "accuracy_10cm": r["accuracy_10cm"], "miss_rate": r["miss_rate"],
+                         "false_rate": r["false_rate"], "frames": r["frames"]})
+            if not args.json:
+                print(f"particles {n:2d}  noise {noise:4.2f}  E {r['mean_error_mm']:6.1f} mm  "
+                      f"A@10cm {r['accuracy_10cm']:.4f}  miss {r['miss_rate']:.4f}", flush=True)
+    if args.json:
+        print(json.dumps({"profile": args.profile, "grid": rows}, indent=1))
+    return 0
+
+
+def _fmt(x, spec):
+    return "-" if x is None else format(x, spec)
+
+
+def _print_eval(r: dict) -> None:
+    print(f"profile {r['profile']}: {r['frames']} frames, accuracy@10cm {_fmt(r['accuracy_10cm'], '.4f')}, "
+          f"mean error {_fmt(r['mean_error_mm'], '.1f')} mm, miss {_fmt(r['miss_rate'], '.4f')}, "
+          f"false {_fmt(r['false_rate'], '.4f')}, tracker {_fmt(r['ms_per_frame'], '.1f')} ms/frame")
+    for key in ("per_joint", "per_action", "per_subject"):
+        for name, v in r.get(key, {}).items():
+            print(f"  {key[4:]:7s} {name:12s} A@10cm {_fmt(v['accuracy_10cm'], '.4f')}  "
+                  f"E {_fmt(v['mean_error_mm'], '6.1f')} mm  miss {_fmt(v['miss_rate'], '.4f')}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .synth.dataset import ACTIONS
     from .synth.subjects import SUBJECTS
@@ -133,11 +266,52 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True)
     s.set_defaults(func=cmd_synth)
 
+    e = sub.add_parser("eval", help="run detection and tracking on bags or the synthetic dataset and score it")
+    e.add_argument("bags", nargs="*", help="sequence directories written by fivesix synth (bag/ + groundtruth.csv)")
+    e.add_argument("--dataset", help="'5six': render the synthetic dataset in memory (no bag written)")
+    e.add_argument("--subjects", type=lambda t: _parse_ids(t, tuple(SUBJECTS), "subject"))
+    e.add_argument("--actions", type=lambda t: _parse_ids(t, ACTIONS, "action"))
+    e.add_argument("--profile", default="seed", choices=("seed", "default"))
+    e.add_argument("--particles", type=int)
+    e.add_argument("--noise", type=float, help="motion noise (rad) on both angles")
+    e.add_argument("--cameras", type=lambda t: _parse_ids(t, tuple(range(1, 9)), "camera"), help="e.g. 1,2,4")
+    e.add_argument("--stage", choices=("tracking", "detection"), default="tracking")
+    e.add_argument("--grid", action="store_true", help="thesis Table 4.2: particles 10/30/50 x noise 0.01-0.3")
+    e.add_argument("--fps", type=float, default=5.0, choices=(5.0, 30.0))
+    e.add_argument("--frames", type=int, help="at most this many frames a sequence (quick looks)")
+    e.add_argument("--cache", default=".cache/fused", help="fused-cloud cache folder ('' for none)")
+    e.add_argument("--json", action="store_true")
+    e.add_argument("--plot", help="write PNG figures with this path prefix")
+    e.set_defaults(func=cmd_eval)
+
     d = sub.add_parser("demo", help="render a short sequence and show what was written")
     d.add_argument("--out", default="out/demo")
     d.add_argument("--frames", type=int, default=10)
     d.add_argument("--no-preview", dest="preview", action="store_false")
     d.set_defaults(func=cmd_demo)
+
+    pl = sub.add_parser("play", help="play a rosbag2 directory with its recorded timing (player node)")
+    pl.add_argument("bag", help="rosbag2 directory (or a `fivesix synth` output directory)")
+    pl.add_argument("--rate", type=float, default=1.0, help="speed factor (default 1)")
+    pl.add_argument("--loop", action="store_true", help="start again at the end")
+    pl.add_argument("--start", type=float, default=0.0, metavar="S", help="start S seconds into the bag")
+    pl.add_argument("--clock", action="store_true", help="publish /clock with the bag's time")
+    pl.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=[],
+                    help="last: more ROS arguments for the node, e.g. --ros-args -p topics:=[/a]")
+    pl.set_defaults(func=cmd_play)
+
+    la = sub.add_parser("launch", help="start the node graph (each node in its own process)")
+    la.add_argument("--params-file", help="ROS 2 params file for every node (default: config/workcell.yaml)")
+    src = la.add_mutually_exclusive_group()
+    src.add_argument("--synthetic", action="store_true", help="source: the live synthetic workcell")
+    src.add_argument("--bag", metavar="DIR", help="source: play this rosbag2 directory")
+    mode = la.add_mutually_exclusive_group()
+    mode.add_argument("--processes", dest="single_process", action="store_false",
+                      help="one process per node (default)")
+    mode.add_argument("--single-process", dest="single_process", action="store_true",
+                      help="all nodes in this process, one executor")
+    la.add_argument("--domain", type=int, help="ROS_DOMAIN_ID for the graph")
+    la.set_defaults(func=cmd_launch, single_process=False)
     return p
 
 

@@ -111,6 +111,7 @@ class Workcell:
         self.clocks = make_clocks(len(self.rig), r, timing)
         self.robot_phase = float(r.uniform(0, 2 * np.pi))
         self.tools0 = initial_tools(r)
+        self._tools = [self.tools0]
         self._views = [self._make_view(c, clk, r) for c, clk in zip(self.rig, self.clocks)]
         #: accumulated seconds per rendering stage (for bench/), and the frames they cover
         self.stage_s: dict[str, float] = defaultdict(float)
@@ -189,19 +190,26 @@ class Workcell:
                             np.rint(true_mm).astype(np.uint16))
         return frame, ft
 
+    def _tools_at(self, i: int, r: np.random.Generator):
+        """The tools of frame i (a random walk from frame 0, kept so a jump ahead is cheap);
+        ``r`` is frame i's generator, advanced exactly as if the walk had been replayed."""
+        dt = 1.0 / self.seq.fps
+        while len(self._tools) <= i:
+            k = len(self._tools)
+            self._tools.append(step_tools(self._tools[-1], np.random.default_rng([self.seq.seed, k]), dt))
+        if i > 0:
+            step_tools(self._tools[i - 1], r, dt)  # consume the same draws as the walk did
+        return self._tools[i]
+
     def frames(self, start: int = 0, stop: int | None = None) -> Iterator[WorkcellFrame]:
         """Yield frames ``start <= i < stop`` (default: the whole sequence), in order.
 
         Deterministic: frame i is the same whatever ``start`` is (the random state is replayed).
         """
         stop = self.seq.n_frames if stop is None else min(stop, self.seq.n_frames)
-        tools = self.tools0
-        dt = 1.0 / self.seq.fps
-        for i in range(stop):
+        for i in range(start, stop):
             r = np.random.default_rng([self.seq.seed, i])
-            tools = step_tools(tools, r, dt) if i > 0 else tools
-            if i < start:
-                continue
+            tools = self._tools_at(i, r)
             cams, times = [], []
             for k, view in enumerate(self._views):
                 f, ft = self._camera_frame(view, k, i, tools, r)

@@ -1,0 +1,419 @@
+"""``fivesix launch``: start the node graph without ``ros2 launch`` (not on PyPI).
+
+The graph is data: :data:`NODES` lists every node as a :class:`NodeSpec`. A source (the
+synthetic workcell or the bag player) is chosen on the command line; the algorithm nodes are
+started when their module ``fivesix_tracking.nodes.<module>`` exists, with one log line
+naming each that does not exist yet. ``launch/workcell.launch.py`` reads the same list.
+
+By default every node runs in its own process (``python -m fivesix_tracking.nodes.<module>
+--ros-args -r __node:=<name> --params-file F [-p k:=v]``), the layout ROS_NOTES measured best
+(one SingleThreadedExecutor per process). The children get:
+
+* ``FASTRTPS_DEFAULT_PROFILES_FILE`` = the shipped ``config/fastdds_shm.xml`` (64 MB
+  shared-memory segment), unless a profile is already set;
+* ``MALLOC_MMAP_THRESHOLD_`` / ``MALLOC_TRIM_THRESHOLD_`` (16 MB / 128 MB), unless set;
+* ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless set, and ``ROS_DOMAIN_ID`` from
+  ``--domain``.
+
+Each child runs in its own session (a terminal's Ctrl-C reaches only the launcher, which
+forwards it once) and gets SIGTERM if the launcher dies. SIGINT or SIGTERM to the launcher is
+forwarded to every child; children still running after ``stop_timeout`` get SIGKILL (their
+Fast DDS shared-memory files are then removed). The launcher exits 0 when every child ended
+with 0, else 1. When a child exits on its own, the graph stops: a source that finished (exit
+0, e.g. the player at the end of its bag) ends the run normally, a failure ends it with 1.
+
+``--single-process`` runs all nodes in this process on one SingleThreadedExecutor instead.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import fcntl
+import importlib
+import importlib.util
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from functools import partial
+from pathlib import Path
+from typing import Any, Sequence
+
+PACKAGE = "fivesix_tracking"
+NODES_PACKAGE = f"{PACKAGE}.nodes"
+DEFAULT_CAMERAS: tuple[str, ...] = ("kinect2_1", "kinect2_2", "kinect2_3", "kinect2_4")
+SOURCES = ("synthetic", "bag", "live")
+MALLOC_ENV = {"MALLOC_MMAP_THRESHOLD_": str(16 << 20), "MALLOC_TRIM_THRESHOLD_": str(128 << 20)}
+PROFILE_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
+PR_SET_PDEATHSIG = 1
+
+
+class LaunchError(RuntimeError):
+    """The graph cannot be started (bad arguments, nothing to launch); the text says why."""
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One node of the graph.
+
+    Args:
+        name: the ROS node name (per camera: ``<name>_<camera>``).
+        module: ``fivesix_tracking.nodes.<module>``, which has ``main(argv)`` and
+            ``make_node(context=, cli_args=)``; also the console script's name.
+        source: ``"synthetic"`` or ``"bag"`` for a source (started only for that source),
+            ``None`` for an algorithm node (started with every source).
+        per_camera: one instance per camera, with ``-p camera:=<camera>``.
+        params: extra ``-p`` parameters.
+    """
+
+    name: str
+    module: str
+    source: str | None = None
+    per_camera: bool = False
+    params: tuple[tuple[str, str], ...] = ()
+
+    @property
+    def module_path(self) -> str:
+        return f"{NODES_PACKAGE}.{self.module}"
+
+    def available(self) -> bool:
+        """Whether the node's module exists (algorithm nodes are added as they are written)."""
+        try:
+            return importlib.util.find_spec(self.module_path) is not None
+        except ModuleNotFoundError:
+            return False
+
+
+#: The node graph (DESIGN, "Node graph and topics"). A new node is one line here.
+NODES: tuple[NodeSpec, ...] = (
+    NodeSpec("synthetic_workcell", "synthetic_workcell_node", source="synthetic"),
+    NodeSpec("player", "player_node", source="bag"),
+    NodeSpec("segmenter", "segmenter_node", per_camera=True),
+    NodeSpec("fusion", "fusion_node"),
+    NodeSpec("tracker", "tracker_node"),
+)
+
+
+@dataclass(frozen=True)
+class NodeInstance:
+    """One node to start: its spec, ROS name and per-node ROS arguments."""
+
+    spec: NodeSpec
+    name: str
+    params: tuple[tuple[str, str], ...] = field(default=())
+
+    def ros_args(self, params_file: Path | None) -> list[str]:
+        """``--ros-args -r __node:=NAME [--params-file F] [-p k:=v ...]``."""
+        args = ["--ros-args", "-r", f"__node:={self.name}"]
+        if params_file is not None:
+            args += ["--params-file", str(params_file)]
+        for k, v in self.params:
+            args += ["-p", f"{k}:={v}"]
+        return args
+
+    def command(self, params_file: Path | None) -> list[str]:
+        return [sys.executable, "-m", self.spec.module_path, *self.ros_args(params_file)]
+
+
+def yaml_str(text: str) -> str:
+    """A ``-p name:=value`` value that rcl's YAML parser reads back as this exact string."""
+    return "'" + text.replace("'", "''") + "'"
+
+
+def log(text: str) -> None:
+    print(f"[launch] {text}", file=sys.stderr, flush=True)
+
+
+# ------------------------------------------------------------------------------ planning
+def resolve_bag(path: str | os.PathLike) -> Path:
+    """The rosbag2 directory of ``path``: itself, or ``path/bag`` for a ``fivesix synth`` output
+    directory. (A missing path is returned as is; the player reports it.)"""
+    p = Path(path)
+    if not (p / "metadata.yaml").exists() and (p / "bag" / "metadata.yaml").exists():
+        return p / "bag"
+    return p
+
+
+def default_params_file(bag: Path | None = None) -> Path | None:
+    """The ``workcell.yaml`` beside a synth bag, else the shipped ``config/workcell.yaml``."""
+    if bag is not None and (bag.parent / "workcell.yaml").is_file():
+        return bag.parent / "workcell.yaml"
+    here = Path(__file__).resolve().parents[1] / "config" / "workcell.yaml"
+    if here.is_file():
+        return here
+    shared = Path(sys.prefix) / "share" / PACKAGE / "config" / "workcell.yaml"
+    return shared if shared.is_file() else None
+
+
+def check_params_file(path: Path) -> None:
+    """Raises LaunchError unless ``path`` is a readable YAML mapping."""
+    import yaml
+
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise LaunchError(f"params file {path}: {exc.strerror or exc}") from None
+    except yaml.YAMLError as exc:
+        raise LaunchError(f"params file {path} is not valid YAML: {' '.join(str(exc).split())}") from None
+    if not isinstance(doc, dict):
+        raise LaunchError(f"params file {path}: expected node blocks (name: {{ros__parameters: ...}})")
+
+
+def cameras_of(params_file: Path | None) -> list[str]:
+    """Camera names from a params file's camera table, else :data:`DEFAULT_CAMERAS`."""
+    if params_file is not None:
+        from .config import ConfigError, load_cameras
+
+        try:
+            return [c.name for c in load_cameras(params_file)]
+        except ConfigError:
+            pass
+    return list(DEFAULT_CAMERAS)
+
+
+def plan(source: str, *, bag: Path | None = None, cameras: Sequence[str] = DEFAULT_CAMERAS,
+         nodes: Sequence[NodeSpec] = NODES, quiet: bool = False) -> list[NodeInstance]:
+    """The node instances to start for ``source`` (``synthetic``, ``bag`` or ``live``).
+
+    Raises:
+        LaunchError: unknown source, ``bag`` source without a bag, or nothing to start.
+    """
+    if source not in SOURCES:
+        raise LaunchError(f"unknown source {source!r} (one of {', '.join(SOURCES)})")
+    if source == "bag" and bag is None:
+        raise LaunchError("the bag source needs a bag directory")
+    out: list[NodeInstance] = []
+    for spec in nodes:
+        if spec.source is not None and spec.source != source:
+            continue
+        if not spec.available():
+            if not quiet:
+                log(f"{spec.name}: module {spec.module_path} does not exist yet; not started")
+            continue
+        params = list(spec.params)
+        if spec.source == "bag":
+            params.append(("bag", yaml_str(str(bag))))
+        if spec.per_camera:
+            for cam in cameras:
+                out.append(NodeInstance(spec, f"{spec.name}_{cam}", tuple(params + [("camera", cam)])))
+        else:
+            out.append(NodeInstance(spec, spec.name, tuple(params)))
+    if not out:
+        raise LaunchError(f"nothing to launch for source {source!r}: give --synthetic or --bag DIR")
+    return out
+
+
+def graph_env(base: dict[str, str] | None = None, domain: int | None = None) -> dict[str, str]:
+    """The environment of the graph's processes (see the module docstring)."""
+    env = dict(os.environ if base is None else base)
+    if PROFILE_ENV not in env and "FASTDDS_DEFAULT_PROFILES_FILE" not in env:
+        profile = _shipped_profile()
+        if profile is not None:
+            env[PROFILE_ENV] = str(profile)
+    for k, v in MALLOC_ENV.items():
+        env.setdefault(k, v)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if domain is not None:
+        env["ROS_DOMAIN_ID"] = str(domain)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def _shipped_profile() -> Path | None:
+    here = Path(__file__).resolve().parents[1] / "config" / "fastdds_shm.xml"
+    if here.is_file():
+        return here
+    shared = Path(sys.prefix) / "share" / PACKAGE / "config" / "fastdds_shm.xml"
+    return shared if shared.is_file() else None
+
+
+# ------------------------------------------------------------------------------ /dev/shm
+def clean_stale_shm(min_age_s: float = 5.0, shm_dir: str | os.PathLike = "/dev/shm") -> list[str]:
+    """Remove Fast DDS shared-memory files whose owner is dead; returns the names removed.
+
+    A segment or port ``fastrtps_X`` has a lock file ``fastrtps_X_el`` that its live owner holds
+    with ``flock``; when the lock can be taken the owner is gone (a SIGKILLed process leaves its
+    files, 70 MB a segment with our profile). Files younger than ``min_age_s`` are left alone: a
+    starting process may not have locked them yet.
+    """
+    removed: list[str] = []
+    d = Path(shm_dir)
+    try:
+        locks = sorted(d.glob("fastrtps_*_el"))
+    except OSError:
+        return removed
+    now = time.time()
+    for lock in locks:
+        base = lock.name[: -len("_el")]
+        try:
+            if now - lock.stat().st_mtime < min_age_s:
+                continue
+            fd = os.open(lock, os.O_RDONLY)
+        except OSError:
+            continue
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                continue  # held: the owner is alive
+            for name in (base, f"sem.{base}_mutex", lock.name):
+                try:
+                    (d / name).unlink()
+                    removed.append(name)
+                except FileNotFoundError:
+                    pass
+                except OSError:
+                    pass
+        finally:
+            os.close(fd)
+    # a port whose listener is gone can lose its lock file and stay behind (52 KB each)
+    for port in sorted(d.glob("fastrtps_port*")):
+        if port.name.endswith("_el") or (d / f"{port.name}_el").exists():
+            continue
+        try:
+            if now - port.stat().st_mtime < min_age_s:
+                continue
+            port.unlink()
+            removed.append(port.name)
+            (d / f"sem.{port.name}_mutex").unlink(missing_ok=True)
+        except OSError:
+            pass
+    return removed
+
+
+# ------------------------------------------------------------------------------ processes
+def _child_setup() -> None:  # pragma: no cover - runs in the child between fork and exec
+    try:
+        ctypes.CDLL("libc.so.6").prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):
+        pass
+
+
+class ProcessGraph:
+    """The graph as child processes (see the module docstring)."""
+
+    def __init__(self, instances: Sequence[NodeInstance], params_file: Path | None,
+                 env: dict[str, str], stop_timeout: float = 10.0) -> None:
+        self.instances = list(instances)
+        self.params_file = params_file
+        self.env = env
+        self.stop_timeout = stop_timeout
+        self.procs: list[tuple[NodeInstance, subprocess.Popen]] = []
+        self._signal: int | None = None
+        self._signals = 0
+
+    def _on_signal(self, signum: int, _frame: Any) -> None:
+        self._signal = signum
+        self._signals += 1
+        if self._signals > 1:  # a second signal: do not wait for the children's clean stop
+            for _, p in self.procs:
+                if p.poll() is None:
+                    p.send_signal(signal.SIGTERM)
+
+    def run(self) -> int:
+        """Start every node, wait until a signal or a child's exit, stop all; the exit code."""
+        previous = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            for inst in self.instances:
+                if self._signal is not None:
+                    break
+                cmd = inst.command(self.params_file)
+                p = subprocess.Popen(cmd, env=self.env, stdin=subprocess.DEVNULL,
+                                     start_new_session=True, preexec_fn=_child_setup)
+                self.procs.append((inst, p))
+                log(f"started {inst.name} (pid {p.pid}): python -m {inst.spec.module_path} "
+                    f"{' '.join(cmd[3:])}")
+            failed = self._watch()
+            failed |= self._stop_all()
+            return 1 if failed else 0
+        finally:
+            for s, h in previous.items():
+                signal.signal(s, h)
+
+    def _watch(self) -> bool:
+        """Until a signal or a child's exit; True when a child failed."""
+        while self._signal is None:
+            for inst, p in self.procs:
+                code = p.poll()
+                if code is None:
+                    continue
+                if code == 0:
+                    log(f"{inst.name} finished; stopping the graph")
+                    return False
+                log(f"{inst.name} exited with code {code}; stopping the graph")
+                return True
+            time.sleep(0.1)
+        log(f"{signal.Signals(self._signal).name}: stopping the graph")
+        return False
+
+    def _stop_all(self) -> bool:
+        """Forward the stop signal, wait, escalate; True when a child failed or was killed."""
+        sig = self._signal if self._signal in (signal.SIGINT, signal.SIGTERM) else signal.SIGINT
+        for _, p in self.procs:
+            if p.poll() is None:
+                p.send_signal(sig)
+        deadline = time.monotonic() + self.stop_timeout
+        while time.monotonic() < deadline and any(p.poll() is None for _, p in self.procs):
+            time.sleep(0.05)
+        failed = False
+        killed = False
+        for inst, p in self.procs:
+            if p.poll() is None:
+                log(f"{inst.name} did not stop within {self.stop_timeout:g} s: SIGKILL")
+                p.kill()
+                p.wait()
+                killed = failed = True
+            elif p.returncode != 0:
+                log(f"{inst.name} ended with code {p.returncode}")
+                failed = True
+        if killed:
+            clean_stale_shm(min_age_s=0.0)
+        return failed
+
+
+def run_single_process(instances: Sequence[NodeInstance], params_file: Path | None,
+                       domain: int | None = None) -> int:
+    """Every node in this process, one context, one SingleThreadedExecutor."""
+    for k, v in graph_env(domain=domain).items():
+        if k not in MALLOC_ENV:  # glibc reads these at start only: runtime applies mallopt instead
+            os.environ.setdefault(k, v)
+    from .nodes.runtime import run_nodes
+
+    factories = []
+    for inst in instances:
+        module = importlib.import_module(inst.spec.module_path)
+        cli = inst.ros_args(None)
+        factories.append(partial(module.make_node, cli_args=cli))
+        log(f"in-process {inst.name}: {' '.join(cli[1:])}")
+    argv = ["fivesix-launch"]
+    if params_file is not None:
+        argv += ["--ros-args", "--params-file", str(params_file)]
+    return run_nodes(factories, argv, domain_id=domain, name="launch")
+
+
+def launch(source: str, *, bag: str | os.PathLike | None = None,
+           params_file: str | os.PathLike | None = None, single_process: bool = False,
+           domain: int | None = None, stop_timeout: float = 10.0) -> int:
+    """Start the graph for ``source``; returns the exit code (see the module docstring).
+
+    Raises:
+        LaunchError: bad arguments or nothing to launch.
+    """
+    bag_path = resolve_bag(bag) if bag is not None else None
+    if domain is not None and not 0 <= domain <= 232:
+        raise LaunchError(f"--domain {domain}: a ROS domain is 0-232 (101 at most with many processes)")
+    pf = Path(params_file) if params_file is not None else default_params_file(bag_path)
+    if pf is not None:
+        check_params_file(pf)
+        log(f"params file {pf}")
+    else:
+        log("no params file (no --params-file, no config/workcell.yaml): node defaults")
+    instances = plan(source, bag=bag_path, cameras=cameras_of(pf))
+    if single_process:
+        return run_single_process(instances, pf, domain)
+    env = graph_env(domain=domain)
+    log(f"domain {env.get('ROS_DOMAIN_ID', '0')}, discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}, "
+        f"Fast DDS profile {env.get(PROFILE_ENV, env.get('FASTDDS_DEFAULT_PROFILES_FILE', 'default'))}")
+    return ProcessGraph(instances, pf, env, stop_timeout).run()

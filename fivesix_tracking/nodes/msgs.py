@@ -1,0 +1,426 @@
+"""numpy <-> rclpy messages: the one place the node graph converts between them.
+
+Everything here is validated: a message that does not fit raises :class:`MessageError`, whose
+text names the topic and what is wrong (encoding, size, layout), so a node can log one line and
+drop the message::
+
+    try:
+        depth = msgs.image_to_array(msg, topic, encodings=("16UC1",))
+    except msgs.MessageError as exc:
+        self.get_logger().warning(str(exc), throttle_duration_sec=5.0)
+        return
+
+Conversions (DESIGN, "Frames and units" and "Node graph and topics"):
+
+* stamps: ``int`` nanoseconds <-> ``builtin_interfaces/Time``;
+* ``sensor_msgs/Image``: 16UC1 / mono16 <-> (H, W) uint16, mono8 / 8UC1 <-> (H, W) uint8,
+  bgr8 / 8UC3 <-> (H, W, 3) uint8 (rgb8 is read in bgr order too);
+* ``sensor_msgs/CameraInfo`` <-> :class:`~fivesix_tracking.camera.Intrinsics` (rectified:
+  plumb_bob with zero distortion, R = I, P = [K | 0]);
+* ``sensor_msgs/PointCloud2`` <-> xyz float32, (N, 3) unorganised or (H, W, 3) organised, in the
+  layouts of :mod:`fivesix_tracking.pointcloud`;
+* ground truth: (9, 3) joints <-> ``geometry_msgs/PoseArray``, (9,) observed flags <->
+  ``sensor_msgs/JointState``.
+
+Speed (shared/ROS_NOTES.md): message ``data`` is always assigned ``bytes`` (``arr.tobytes()``),
+never an ndarray (element-by-element, about 100x slower); decoding returns read-only zero-copy
+views into the message buffer where the layout allows: copy before modifying.
+"""
+
+from __future__ import annotations
+
+from typing import Iterable, Sequence
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Pose, PoseArray
+from sensor_msgs.msg import CameraInfo, Image, JointState, PointCloud2, PointField
+from std_msgs.msg import Header
+
+from ..camera import Intrinsics
+from ..joints import JOINT_NAMES
+from ..pointcloud import (
+    FLOAT32,
+    PointCloudError,
+    organised_fields,
+    pack_organised,
+    pack_xyz,
+    unpack_rgb,
+    unpack_xyz,
+    xyz_fields,
+)
+
+NS_PER_S = 1_000_000_000
+_MAX_SEC = 2**31 - 1
+
+#: encoding -> (little-endian dtype, channels, stored in rgb order)
+IMAGE_ENCODINGS: dict[str, tuple[np.dtype, int, bool]] = {
+    "16UC1": (np.dtype("<u2"), 1, False),
+    "mono16": (np.dtype("<u2"), 1, False),
+    "mono8": (np.dtype("u1"), 1, False),
+    "8UC1": (np.dtype("u1"), 1, False),
+    "bgr8": (np.dtype("u1"), 3, False),
+    "8UC3": (np.dtype("u1"), 3, False),
+    "rgb8": (np.dtype("u1"), 3, True),
+}
+
+
+class MessageError(ValueError):
+    """A message or array does not fit the conversion; the text names the topic and the problem."""
+
+
+# ------------------------------------------------------------------------------------- stamps
+def ns_to_stamp(ns: int, topic: str = "?") -> Time:
+    """``builtin_interfaces/Time`` of a nanosecond count.
+
+    Raises:
+        MessageError: negative, or beyond int32 seconds.
+    """
+    ns = int(ns)
+    sec, nanosec = divmod(ns, NS_PER_S)
+    if ns < 0 or sec > _MAX_SEC:
+        raise MessageError(f"{topic}: stamp {ns} ns out of range (need 0 <= stamp < 2**31 s)")
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def stamp_to_ns(stamp: Time) -> int:
+    """Nanoseconds of a ``builtin_interfaces/Time``."""
+    return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
+
+
+def make_header(stamp_ns: int, frame_id: str, topic: str = "?") -> Header:
+    """``std_msgs/Header`` with the stamp and frame.
+
+    Raises:
+        MessageError: as :func:`ns_to_stamp`.
+    """
+    return Header(stamp=ns_to_stamp(stamp_ns, topic), frame_id=frame_id)
+
+
+def header_ns(msg) -> int:
+    """Nanoseconds of ``msg.header.stamp``."""
+    return stamp_to_ns(msg.header.stamp)
+
+
+# ------------------------------------------------------------------------------------- images
+def array_to_image(
+    arr: np.ndarray, encoding: str, stamp_ns: int, frame_id: str, topic: str = "?"
+) -> Image:
+    """A ``sensor_msgs/Image`` of an array (little-endian, no row padding).
+
+    Args:
+        arr: (H, W) uint16 for 16UC1/mono16, (H, W) uint8 for mono8/8UC1, (H, W, 3) uint8 for
+            bgr8/8UC3 (channels as given: pass bgr for bgr8).
+        encoding: one of :data:`IMAGE_ENCODINGS` except rgb8 (we publish bgr8).
+        stamp_ns, frame_id: the header.
+        topic: named in errors.
+
+    Raises:
+        MessageError: unsupported encoding, or dtype/shape not what the encoding needs.
+    """
+    spec = IMAGE_ENCODINGS.get(encoding)
+    if spec is None or spec[2]:
+        raise MessageError(
+            f"{topic}: cannot publish image encoding {encoding!r} "
+            f"(supported: {', '.join(e for e, s in IMAGE_ENCODINGS.items() if not s[2])})"
+        )
+    dtype, channels, _ = spec
+    a = np.asarray(arr)
+    want_ndim = 2 if channels == 1 else 3
+    if a.dtype.kind != dtype.kind or a.dtype.itemsize != dtype.itemsize or a.ndim != want_ndim or (
+        channels > 1 and a.shape[2] != channels
+    ):
+        shape = "(H, W)" if channels == 1 else f"(H, W, {channels})"
+        raise MessageError(
+            f"{topic}: {encoding} needs a {dtype.name} array of shape {shape}, "
+            f"got {a.dtype.name} {a.shape}"
+        )
+    h, w = a.shape[:2]
+    msg = Image()
+    msg.header = make_header(stamp_ns, frame_id, topic)
+    msg.height = h
+    msg.width = w
+    msg.encoding = encoding
+    msg.is_bigendian = 0
+    msg.step = w * channels * dtype.itemsize
+    msg.data = np.ascontiguousarray(a, dtype=dtype).tobytes()
+    return msg
+
+
+def image_to_array(
+    msg: Image,
+    topic: str = "?",
+    *,
+    encodings: Iterable[str] | None = None,
+    shape: tuple[int, int] | None = None,
+) -> np.ndarray:
+    """The pixels of a ``sensor_msgs/Image``, honouring row padding and byte order.
+
+    Args:
+        msg: the message.
+        topic: named in errors.
+        encodings: accepted encodings (default: all of :data:`IMAGE_ENCODINGS`).
+        shape: expected (height, width), e.g. the depth grid a colour image must match.
+
+    Returns:
+        (H, W) or (H, W, 3) array (rgb8 reordered to bgr); a read-only view where possible.
+
+    Raises:
+        MessageError: encoding not accepted, size not the expected one, empty image, or
+            step/data too short for the geometry (truncated data).
+    """
+    accepted = tuple(IMAGE_ENCODINGS) if encodings is None else tuple(encodings)
+    enc = msg.encoding
+    spec = IMAGE_ENCODINGS.get(enc)
+    if spec is None or enc not in accepted:
+        raise MessageError(
+            f"{topic}: image encoding {enc!r} not accepted (expected {', '.join(accepted)})"
+        )
+    dtype, channels, rgb = spec
+    h, w, step = int(msg.height), int(msg.width), int(msg.step)
+    if h <= 0 or w <= 0:
+        raise MessageError(f"{topic}: empty {enc} image ({w}x{h})")
+    if shape is not None and (h, w) != tuple(shape):
+        raise MessageError(
+            f"{topic}: {enc} image is {w}x{h}, expected {shape[1]}x{shape[0]}"
+        )
+    row = w * channels * dtype.itemsize
+    buf = np.frombuffer(msg.data, dtype=np.uint8)
+    if step < row or buf.size < step * h:
+        raise MessageError(
+            f"{topic}: {enc} image {w}x{h} needs step >= {row} and {row + step * (h - 1)} bytes, "
+            f"got step {step} and {buf.size} bytes"
+        )
+    if dtype.itemsize > 1 and msg.is_bigendian:
+        dtype = dtype.newbyteorder(">")
+    arr = buf[: step * h].reshape(h, step)[:, :row]
+    if dtype.itemsize > 1 and step % dtype.itemsize:
+        arr = np.ascontiguousarray(arr)  # a view cannot be reinterpreted across odd row steps
+    arr = arr.view(dtype)
+    arr = arr.reshape(h, w, channels) if channels > 1 else arr.reshape(h, w)
+    if dtype.byteorder == ">":
+        arr = arr.astype(dtype.newbyteorder("="))
+    if rgb:
+        arr = arr[..., ::-1]
+    return arr
+
+
+# -------------------------------------------------------------------------------- camera info
+def intrinsics_to_camera_info(
+    intr: Intrinsics, stamp_ns: int, frame_id: str, topic: str = "?"
+) -> CameraInfo:
+    """``sensor_msgs/CameraInfo`` of rectified intrinsics (zero distortion, R = I, P = [K | 0]).
+
+    Raises:
+        MessageError: as :func:`ns_to_stamp`.
+    """
+    msg = CameraInfo()
+    msg.header = make_header(stamp_ns, frame_id, topic)
+    msg.height = int(intr.height)
+    msg.width = int(intr.width)
+    msg.distortion_model = "plumb_bob"
+    msg.d = [0.0] * 5
+    msg.k = [intr.fx, 0.0, intr.cx, 0.0, intr.fy, intr.cy, 0.0, 0.0, 1.0]
+    msg.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+    msg.p = [intr.fx, 0.0, intr.cx, 0.0, 0.0, intr.fy, intr.cy, 0.0, 0.0, 0.0, 1.0, 0.0]
+    return msg
+
+
+def camera_info_to_intrinsics(msg: CameraInfo, topic: str = "?") -> Intrinsics:
+    """Intrinsics from K, width and height (and D when it is 5 long).
+
+    Raises:
+        MessageError: K not 9 long, fx/fy not positive, or an empty image size.
+    """
+    k = np.asarray(msg.k, dtype=np.float64).reshape(-1)
+    if k.size != 9 or not (k[0] > 0 and k[4] > 0) or not np.all(np.isfinite(k)):
+        raise MessageError(f"{topic}: camera_info has invalid K {k.tolist()}")
+    if int(msg.width) <= 0 or int(msg.height) <= 0:
+        raise MessageError(f"{topic}: camera_info has empty size {msg.width}x{msg.height}")
+    d = tuple(float(x) for x in np.asarray(msg.d, dtype=np.float64).reshape(-1))
+    extra = {"distortion": d} if len(d) == 5 else {}
+    return Intrinsics(
+        fx=float(k[0]),
+        fy=float(k[4]),
+        cx=float(k[2]),
+        cy=float(k[5]),
+        width=int(msg.width),
+        height=int(msg.height),
+        **extra,
+    )
+
+
+# -------------------------------------------------------------------------------- point clouds
+def xyz_to_cloud(
+    xyz: np.ndarray,
+    stamp_ns: int,
+    frame_id: str,
+    topic: str = "?",
+    *,
+    bgr: np.ndarray | None = None,
+) -> PointCloud2:
+    """``sensor_msgs/PointCloud2`` of xyz coordinates (metres).
+
+    Args:
+        xyz: (N, 3) -> unorganised xyz cloud (height 1, point_step 12); (H, W, 3) -> organised,
+            in the iai_kinect2 layout (point_step 32, packed rgb at 16) when ``bgr`` is given,
+            else xyz-only (point_step 12). NaN marks no point.
+        stamp_ns, frame_id: the header.
+        topic: named in errors.
+        bgr: (H, W, 3) uint8 colours for an organised cloud.
+
+    Raises:
+        MessageError: wrong shapes, or ``bgr`` with an unorganised cloud.
+    """
+    a = np.asarray(xyz)
+    try:
+        if a.ndim == 2 and a.shape[1] == 3:
+            if bgr is not None:
+                raise MessageError(f"{topic}: colour needs an organised (H, W, 3) cloud")
+            spec, h, w, data = xyz_fields(), 1, a.shape[0], pack_xyz(a)
+        elif a.ndim == 3 and a.shape[2] == 3:
+            h, w = a.shape[:2]
+            if bgr is not None:
+                spec, data = organised_fields(), pack_organised(a.astype(np.float32, copy=False), bgr)
+            else:
+                spec, data = xyz_fields(), pack_xyz(a.reshape(-1, 3))
+        else:
+            raise MessageError(f"{topic}: cloud must be (N, 3) or (H, W, 3), got {a.shape}")
+    except PointCloudError as exc:
+        raise MessageError(f"{topic}: {exc}") from None
+    msg = PointCloud2()
+    msg.header = make_header(stamp_ns, frame_id, topic)
+    msg.height = h
+    msg.width = w
+    msg.fields = spec.to_msgs(PointField)
+    msg.is_bigendian = False
+    msg.point_step = spec.point_step
+    msg.row_step = spec.row_step(w)
+    msg.data = data
+    msg.is_dense = bool(bgr is None and np.isfinite(a).all())
+    return msg
+
+
+def _xyz_offsets(msg: PointCloud2, topic: str) -> tuple[int, int, int]:
+    fields = {f.name: f for f in msg.fields}
+    missing = [n for n in "xyz" if n not in fields]
+    if missing:
+        raise MessageError(f"{topic}: cloud has no field {missing[0]!r}")
+    bad = [n for n in "xyz" if fields[n].datatype != FLOAT32 or fields[n].count != 1]
+    if bad or msg.is_bigendian:
+        raise MessageError(
+            f"{topic}: unsupported cloud layout (need little-endian float32 x y z, count 1)"
+        )
+    return tuple(int(fields[n].offset) for n in "xyz")  # type: ignore[return-value]
+
+
+def cloud_to_xyz(msg: PointCloud2, topic: str = "?") -> np.ndarray:
+    """xyz of a ``sensor_msgs/PointCloud2``: (H, W, 3) float32 when organised (height > 1), else
+    (N, 3); a read-only zero-copy view for both of our layouts.
+
+    Raises:
+        MessageError: no float32 x/y/z fields, big-endian data, or a payload shorter than
+            width x height x point_step (truncated data).
+    """
+    offsets = _xyz_offsets(msg, topic)
+    try:
+        xyz = unpack_xyz(
+            msg.data, msg.width, msg.height, msg.point_step, offsets, row_step=msg.row_step
+        )
+    except PointCloudError as exc:
+        raise MessageError(f"{topic}: {exc}") from None
+    return xyz if msg.height > 1 else xyz.reshape(-1, 3)
+
+
+def cloud_to_bgr(msg: PointCloud2, topic: str = "?") -> np.ndarray:
+    """Colours of a cloud's PCL-packed ``rgb`` field, (H, W, 3) uint8 in bgr order.
+
+    Raises:
+        MessageError: no ``rgb`` field, or a truncated payload.
+    """
+    fields = {f.name: f for f in msg.fields}
+    if "rgb" not in fields:
+        raise MessageError(f"{topic}: cloud has no field 'rgb'")
+    try:
+        return unpack_rgb(
+            msg.data, msg.width, msg.height, msg.point_step, int(fields["rgb"].offset),
+            row_step=msg.row_step,
+        )
+    except PointCloudError as exc:
+        raise MessageError(f"{topic}: {exc}") from None
+
+
+# -------------------------------------------------------------------------------- ground truth
+def joints_to_pose_array(
+    joints: np.ndarray, stamp_ns: int, frame_id: str = "workcell", topic: str = "?"
+) -> PoseArray:
+    """``geometry_msgs/PoseArray``, one pose per joint in the order given (DESIGN's joint order
+    for the nine), identity orientation; a NaN position is kept as NaN (a missing joint).
+
+    Raises:
+        MessageError: not (N, 3).
+    """
+    j = np.asarray(joints, dtype=np.float64)
+    if j.ndim != 2 or j.shape[1] != 3:
+        raise MessageError(f"{topic}: joints must be (N, 3), got {j.shape}")
+    msg = PoseArray()
+    msg.header = make_header(stamp_ns, frame_id, topic)
+    poses = []
+    for x, y, z in j.tolist():
+        p = Pose()
+        p.position.x, p.position.y, p.position.z = x, y, z
+        p.orientation.w = 1.0
+        poses.append(p)
+    msg.poses = poses
+    return msg
+
+
+def pose_array_to_joints(msg: PoseArray, topic: str = "?", n: int | None = len(JOINT_NAMES)) -> np.ndarray:
+    """(N, 3) float64 positions of a PoseArray.
+
+    Args:
+        n: expected number of poses (``None``: any).
+
+    Raises:
+        MessageError: not ``n`` poses.
+    """
+    if n is not None and len(msg.poses) != n:
+        raise MessageError(f"{topic}: expected {n} poses, got {len(msg.poses)}")
+    return np.array([[p.position.x, p.position.y, p.position.z] for p in msg.poses],
+                    dtype=np.float64).reshape(-1, 3)
+
+
+def observed_to_joint_state(
+    observed: Sequence[bool], stamp_ns: int, names: Sequence[str] = JOINT_NAMES, topic: str = "?"
+) -> JointState:
+    """``sensor_msgs/JointState`` carrying per-joint observed flags: ``name`` = the joint names,
+    ``position`` = 1.0 (observed) or 0.0; velocity and effort empty.
+
+    Raises:
+        MessageError: flags and names differ in length.
+    """
+    obs = [bool(x) for x in np.asarray(observed).reshape(-1)]
+    if len(obs) != len(names):
+        raise MessageError(f"{topic}: {len(obs)} observed flags for {len(names)} joints")
+    msg = JointState()
+    msg.header = make_header(stamp_ns, "", topic)
+    msg.name = list(names)
+    msg.position = [1.0 if o else 0.0 for o in obs]
+    return msg
+
+
+def joint_state_to_observed(
+    msg: JointState, topic: str = "?", names: Sequence[str] = JOINT_NAMES
+) -> np.ndarray:
+    """(len(names),) bool observed flags, by joint name.
+
+    Raises:
+        MessageError: a name is missing, or names and positions differ in length.
+    """
+    if len(msg.name) != len(msg.position):
+        raise MessageError(f"{topic}: {len(msg.name)} names but {len(msg.position)} positions")
+    by_name = dict(zip(msg.name, msg.position))
+    missing = [n for n in names if n not in by_name]
+    if missing:
+        raise MessageError(f"{topic}: no joint {missing[0]!r} in {list(msg.name)}")
+    return np.array([by_name[n] > 0.5 for n in names], dtype=bool)
