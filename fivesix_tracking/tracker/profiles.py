@@ -11,7 +11,10 @@ What the thesis leaves open, and the seed's choice: the minimum inner-point coun
 wrist limits ("analogous": elevation [-90, 90], azimuth [-90, 120] deg), how the start pose is
 spread (uniform +-0.3 rad around upper arm 20 deg forward of sideways, forearm at 90 deg to it),
 the resampling scheme (systematic, every frame) and the limits' handling (reflection).
-``torso_exclusion`` (bones may not cross the torso box) is available but off in both profiles.
+``torso_exclusion``: no arm bone may cross the torso box. On in the seed: thesis 3.3.3 says the
+arm cylinders were kept out of the torso "by proper kinematic restrictions", which the angle
+limits alone cannot do with fixed shoulders (without it, on the synthetic 5six dataset, 50
+particles / 0.2 rad: accuracy@10cm 0.456; with it 0.649; bench/table_4_2.py).
 """
 
 from __future__ import annotations
@@ -62,7 +65,7 @@ class TrackerConfig:
     resampling: str = "systematic"
     boundary: str = "reflect"
     grid_cell: float = 0.1  # the observation model's point grid, m
-    torso_exclusion: bool = False  # bones may not cross the torso box (not in the seed)
+    torso_exclusion: bool = True  # bones may not cross the torso box (thesis 3.3.3)
     torso_depth: float = 0.24  # shape model, m
     torso_height: float = 0.55
     head_radius: float = 0.11

@@ -1,0 +1,22 @@
+"""Person detection (thesis 3.1-3.2), ROS-free.
+
+- :mod:`.config`: every threshold (dataclasses, ``DetectionConfig.from_dict`` validation,
+  per-camera defaults ``for_camera``, the thesis-only preset ``thesis``);
+- :mod:`.colour`: HSV seeds of the blue gown and pink gloves, the green drape, the thesis's
+  morphology and blob selection;
+- :mod:`.region_growing`: thesis Algorithm 1 (numba) and the person step around it;
+- :mod:`.background`: depth background subtraction for street clothes;
+- :mod:`.robot`: the robot arm grown from its fixed seed box (appendix A);
+- :mod:`.points`: masks to camera-frame clouds, points far from the person removed;
+- :mod:`.segmenter`: :class:`PersonSegmenter`, the one per-frame call of a segmenter node;
+- :mod:`.scoring`: masks and clouds against the synthetic workcell's ground truth.
+"""
+
+from .config import (BackgroundConfig, ColourConfig, DetectionConfig, DetectionConfigError, DetectionError,
+                     GrowingConfig, HSVRange, PointsConfig, RobotConfig)
+from .segmenter import PersonSegmenter, SegmentationResult
+
+__all__ = [
+    "BackgroundConfig", "ColourConfig", "DetectionConfig", "DetectionConfigError", "DetectionError",
+    "GrowingConfig", "HSVRange", "PointsConfig", "RobotConfig", "PersonSegmenter", "SegmentationResult",
+]

@@ -1,0 +1,473 @@
+"""Colour seeds (thesis 3.2.1.1.1-2): blue gown, pink gloves, green drape.
+
+One pass over the registered bgr8 image converts to HSV exactly as OpenCV's 8-bit
+``COLOR_BGR2HSV`` does (hue 0..179) and thresholds the three colours at once; it also notes
+which rows carry any colour (the registration leaves the top and bottom strips black). Then, per
+colour, the thesis's morphology: remove groups of fewer than 10 pixels, close, remove groups of
+fewer than 50, keep the largest blob (gown) or the two largest (gloves). The table only loses
+its specks (an opening).
+
+Two additions, used when the segmenter gives the depth (and the extrinsics): blobs are split
+where the depth jumps (the gown seen in front of the blue cupboard would otherwise be one blob
+with it; pieces of the gown cut off by an arm in front are kept with the largest), and only
+blobs whose 3D centroid lies in the clinician's zone compete for "largest" (the cupboard can
+look bigger than the gown from some cameras, against the thesis's assumption).
+
+Black pixels (no colour: no depth, outside the colour view, occluded) are never any colour.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import cv2
+import numpy as np
+from numba import njit
+
+from .config import ColourConfig, DetectionError, HSVRange
+
+
+# -- OpenCV's 8-bit BGR -> HSV, fused with the thresholds -----------------------------------------
+
+_SHIFT = 12
+
+
+def _div_tables() -> tuple[np.ndarray, np.ndarray]:
+    i = np.arange(256, dtype=np.float64)
+    with np.errstate(divide="ignore"):
+        sdiv = np.where(i > 0, np.round((255 << _SHIFT) / np.maximum(i, 1)), 0).astype(np.int64)
+        hdiv = np.where(i > 0, np.round((180 << _SHIFT) / (6.0 * np.maximum(i, 1))), 0).astype(np.int64)
+    return sdiv, hdiv
+
+
+_SDIV, _HDIV = _div_tables()
+
+
+@njit(cache=True)
+def _hsv_threshold_kernel(bgr, ranges, sdiv, hdiv, out, row_has_colour):
+    """``ranges`` (K, 6) int64: h_lo, h_hi, s_lo, s_hi, v_lo, v_hi; ``out`` (K, H, W) uint8.
+    Most pixels (grey walls and floor) leave early, at the value or saturation test."""
+    H, W, _ = bgr.shape
+    K = ranges.shape[0]
+    half = 1 << (_SHIFT - 1)
+    smin = 255
+    vmin_all = 255
+    for k in range(K):
+        smin = min(smin, ranges[k, 2])
+        vmin_all = min(vmin_all, ranges[k, 4])
+    for y in range(H):
+        any_c = False
+        for x in range(W):
+            b = np.int64(bgr[y, x, 0])
+            g = np.int64(bgr[y, x, 1])
+            r = np.int64(bgr[y, x, 2])
+            v = max(b, max(g, r))
+            if v == 0:
+                continue
+            any_c = True
+            if v < vmin_all:
+                continue
+            diff = v - min(b, min(g, r))
+            s = (diff * sdiv[v] + half) >> _SHIFT
+            if s < smin:
+                continue
+            if v == r:
+                hh = g - b
+            elif v == g:
+                hh = b - r + 2 * diff
+            else:
+                hh = r - g + 4 * diff
+            h = (hh * hdiv[diff] + half) >> _SHIFT
+            if h < 0:
+                h += 180
+            for k in range(K):
+                hlo = ranges[k, 0]
+                hhi = ranges[k, 1]
+                if hlo <= hhi:
+                    okh = hlo <= h and h <= hhi
+                else:
+                    okh = h >= hlo or h <= hhi
+                if okh and ranges[k, 2] <= s and s <= ranges[k, 3] and ranges[k, 4] <= v and v <= ranges[k, 5]:
+                    out[k, y, x] = 255
+        row_has_colour[y] = any_c
+
+
+def hsv_masks(bgr: np.ndarray, ranges: list[HSVRange]) -> tuple[np.ndarray, np.ndarray]:
+    """(K, H, W) uint8 masks (255 inside) of the HSV boxes, and (H,) bool rows with any colour."""
+    bgr = check_colour(bgr)
+    H, W, _ = bgr.shape
+    r = np.array([[x.h[0], x.h[1], x.s[0], x.s[1], x.v[0], x.v[1]] for x in ranges], dtype=np.int64).reshape(-1, 6)
+    out = np.zeros((len(r), H, W), dtype=np.uint8)
+    rows = np.zeros(H, dtype=np.bool_)
+    _hsv_threshold_kernel(bgr, r, _SDIV, _HDIV, out, rows)
+    return out, rows
+
+
+# -- connected components and morphology ---------------------------------------------------------
+
+@njit(cache=True)
+def _select_components(labels, n, min_area, n_largest, min_ratio, out):
+    """Keep components (1..n-1) with area >= min_area and >= min_ratio * the largest area, and
+    of those the n_largest largest (n_largest < 0 = all). Writes 255 into ``out``; returns the
+    number kept."""
+    H, W = labels.shape
+    area = np.zeros(n, dtype=np.int64)
+    for y in range(H):
+        cur = 0
+        run = 0
+        for x in range(W):
+            lab = labels[y, x]
+            if lab == cur:
+                run += 1
+            else:
+                area[cur] += run
+                cur = lab
+                run = 1
+        area[cur] += run
+    amax = 0
+    for i in range(1, n):
+        amax = max(amax, area[i])
+    min_area = max(min_area, int(np.ceil(min_ratio * amax)))
+    keep = np.zeros(n, dtype=np.bool_)
+    cand = 0
+    for i in range(1, n):
+        if area[i] >= min_area:
+            keep[i] = True
+            cand += 1
+    if n_largest >= 0 and cand > n_largest:
+        order = np.argsort(-area[1:], kind="mergesort") + 1  # ties: lower label first
+        keep[:] = False
+        taken = 0
+        for j in range(order.shape[0]):
+            i = order[j]
+            if taken >= n_largest or area[i] < min_area:
+                break
+            keep[i] = True
+            taken += 1
+        cand = taken
+    if cand == 0:
+        return 0
+    if cand == n - 1:
+        for y in range(H):
+            for x in range(W):
+                if labels[y, x] != 0:
+                    out[y, x] = 255
+        return cand
+    for y in range(H):
+        for x in range(W):
+            lab = labels[y, x]
+            if lab != 0 and keep[lab]:
+                out[y, x] = 255
+    return cand
+
+
+def keep_components(mask: np.ndarray, min_area: int = 0, n_largest: int = -1, connectivity: int = 8,
+                    min_ratio: float = 0.0) -> np.ndarray:
+    """uint8 mask (0/255) of the connected components of ``mask`` with at least ``min_area``
+    pixels (and ``min_ratio`` of the largest component's), and of those only the ``n_largest``
+    largest (-1 = all)."""
+    m = np.ascontiguousarray(mask, dtype=np.uint8)
+    out = np.zeros(m.shape, dtype=np.uint8)
+    if m.size == 0 or n_largest == 0:
+        return out
+    n, labels = cv2.connectedComponents(m, connectivity=connectivity, ltype=cv2.CV_32S)
+    if n <= 1:
+        return out
+    _select_components(labels, n, int(min_area), int(n_largest), float(min_ratio), out)
+    return out
+
+
+@lru_cache(maxsize=64)
+def ellipse(size: int) -> np.ndarray:
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
+
+
+def on_roi(mask: np.ndarray, pad: int, fn, bbox: tuple[int, int, int, int] | None = None,
+           with_origin: bool = False) -> np.ndarray:
+    """Apply ``fn`` (uint8 image -> same-size uint8 image, zero outside stays zero beyond ``pad``)
+    to the bounding box of ``mask`` grown by ``pad``, zero-padded as if the image continued with
+    zeros; everything outside is zero. Much cheaper than full-image operations on small masks.
+    With ``with_origin`` fn also gets the full-image (x, y) of the sub-image's pixel (0, 0)."""
+    H, W = mask.shape
+    x, y, w, h = cv2.boundingRect(mask) if bbox is None else bbox
+    out = np.zeros((H, W), dtype=np.uint8)
+    if w == 0 or h == 0:
+        return out
+    x0, y0 = max(0, x - pad), max(0, y - pad)
+    x1, y1 = min(W, x + w + pad), min(H, y + h + pad)
+    sub = cv2.copyMakeBorder(mask[y0:y1, x0:x1], pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=0)
+    r = fn(sub, (x0 - pad, y0 - pad)) if with_origin else fn(sub)
+    out[y0:y1, x0:x1] = r[pad:pad + (y1 - y0), pad:pad + (x1 - x0)]
+    return out
+
+
+def close(mask: np.ndarray, size: int, bbox: tuple[int, int, int, int] | None = None) -> np.ndarray:
+    """Morphological closing (dilate then erode) with a ``size`` ellipse; 0/1 = unchanged.
+    Outside the image counts as background (nothing is eroded away by the frame)."""
+    if size <= 1:
+        return mask
+    k = ellipse(size)
+    return on_roi(mask, size // 2 + 1, lambda m: cv2.morphologyEx(m, cv2.MORPH_CLOSE, k), bbox)
+
+
+def open_(mask: np.ndarray, size: int) -> np.ndarray:
+    """Morphological opening with a ``size`` square (separable, cheap on full images)."""
+    if size <= 1:
+        return mask
+    return cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((size, size), np.uint8))
+
+
+def erode(mask: np.ndarray, size: int) -> np.ndarray:
+    """Erosion with a ``size`` ellipse; the image border does not erode."""
+    if size <= 1:
+        return mask
+    k = ellipse(size)
+    return on_roi(mask, size // 2 + 1,
+                  lambda m: cv2.erode(m, k, borderType=cv2.BORDER_CONSTANT, borderValue=255))
+
+
+def dilate(mask: np.ndarray, size: int, square: bool = False) -> np.ndarray:
+    """Dilation with a ``size`` ellipse (or square: separable, for large full-image masks)."""
+    if size <= 1:
+        return mask
+    if square:
+        return cv2.dilate(mask, np.ones((size, size), np.uint8))
+    k = ellipse(size)
+    return on_roi(mask, size // 2 + 1, lambda m: cv2.dilate(m, k))
+
+
+@njit(cache=True)
+def _component_centroids(labels, n, depth, ox, oy, ru, rv):
+    """Per component of ``labels`` (a sub-image whose pixel (0, 0) is (ox, oy) of ``depth``):
+    area, and the sum of the camera-frame xyz (m) and count of its pixels with depth."""
+    h, w = labels.shape
+    H, W = depth.shape
+    area = np.zeros(n, dtype=np.int64)
+    cnt = np.zeros(n, dtype=np.int64)
+    sums = np.zeros((n, 3), dtype=np.float64)
+    for y in range(h):
+        Y = y + oy
+        for x in range(w):
+            lab = labels[y, x]
+            if lab == 0:
+                continue
+            area[lab] += 1
+            X = x + ox
+            if Y < 0 or Y >= H or X < 0 or X >= W:
+                continue
+            d = depth[Y, X]
+            if d == 0:
+                continue
+            z = d * 0.001
+            sums[lab, 0] += ru[X] * z
+            sums[lab, 1] += rv[Y] * z
+            sums[lab, 2] += z
+            cnt[lab] += 1
+    return area, cnt, sums
+
+
+@njit(cache=True)
+def _write_kept(labels, keep, out):
+    h, w = labels.shape
+    for y in range(h):
+        for x in range(w):
+            if keep[labels[y, x]]:
+                out[y, x] = 255
+
+
+@dataclass
+class SeedGate:
+    """Accepts a colour blob only if the centroid of its 3D points lies in a workcell-frame box
+    (not in the thesis: the blue cupboard can look bigger than the gown from some cameras)."""
+
+    T_world_cam: np.ndarray  # 4x4
+    zone: tuple  # ((x0, x1), (y0, y1), (z0, z1)) metres, workcell frame
+
+    def accepts(self, centroid_cam: np.ndarray) -> bool:
+        c = self.T_world_cam[:3, :3] @ centroid_cam + self.T_world_cam[:3, 3]
+        (x0, x1), (y0, y1), (z0, z1) = self.zone
+        return bool(x0 <= c[0] <= x1 and y0 <= c[1] <= y1 and z0 <= c[2] <= z1)
+
+
+def select_blobs(labels: np.ndarray, n: int, depth: np.ndarray, origin: tuple[int, int], ru: np.ndarray,
+                 rv: np.ndarray, min_area: int, n_largest: int, gate: SeedGate | None = None,
+                 join_m: float = 0.0) -> np.ndarray:
+    """Which components to keep: the ``n_largest`` largest with at least ``min_area`` pixels
+    (that the gate accepts), plus, with ``join_m`` > 0, every other one of at least ``min_area``
+    whose 3D centroid is within ``join_m`` of the largest's (a piece of the same gown cut off by
+    an arm in front of it)."""
+    area, cnt, sums = _component_centroids(labels, n, depth, origin[0], origin[1], ru, rv)
+    keep = np.zeros(n, dtype=np.bool_)
+    cand = [int(i) for i in np.argsort(-area[1:], kind="stable") + 1 if area[i] >= min_area]
+    cents = {i: sums[i] / cnt[i] for i in cand if cnt[i] > 0}
+    ok = [i for i in cand if i in cents and (gate is None or gate.accepts(cents[i]))]
+    if not ok:
+        return keep
+    chosen = ok[:n_largest] if n_largest >= 0 else ok
+    keep[chosen] = True
+    if join_m > 0:
+        main = cents[chosen[0]]
+        for i in ok:
+            if not keep[i] and np.linalg.norm(cents[i] - main) <= join_m:
+                keep[i] = True
+    return keep
+
+
+@njit(cache=True)
+def _depth_cut(mask, depth, ox, oy, step):
+    """The sub-image's depth (int32, one pixel of zero border; 0 off the image and outside the
+    mask) and the mask without its pixels that have no depth or a neighbour across a depth jump
+    of ``step`` or more (branch-free: the data make branches unpredictable)."""
+    h, w = mask.shape
+    H, W = depth.shape
+    d = np.zeros((h + 2, w + 2), dtype=np.int32)
+    ya, yb = max(0, -oy), min(h, H - oy)
+    xa, xb = max(0, -ox), min(w, W - ox)
+    for y in range(ya, yb):
+        for x in range(xa, xb):
+            d[y + 1, x + 1] = np.int32(depth[y + oy, x + ox]) * np.int32(mask[y, x] != 0)
+    cut = np.empty((h, w), dtype=np.uint8)
+    istep = np.int32(step)
+    for y in range(h):
+        for x in range(w):
+            dv = d[y + 1, x + 1]
+            bad = 0
+            for ny in range(y, y + 3):
+                for nx in range(x, x + 3):
+                    dn = d[ny, nx]
+                    bad |= (dn != 0) & (abs(dn - dv) >= istep)
+            cut[y, x] = np.uint8(255) * np.uint8((dv != 0) & (bad == 0))
+    todo = np.empty(h * w, dtype=np.int32)  # mask pixels left out (few): reattached afterwards
+    nt = 0
+    for y in range(h):
+        for x in range(w):
+            if mask[y, x] != 0 and cut[y, x] == 0:
+                todo[nt] = y * w + x
+                nt += 1
+    return d, cut, todo[:nt]
+
+
+@njit(cache=True)
+def _reattach(todo, d, labels, step):
+    """Mask pixels left out of the labelling (``todo``, flat indices) take a labelled
+    neighbour's label: pixels with depth only across less than ``step``, pixels without depth
+    from any neighbour (two sweeps)."""
+    h, w = labels.shape
+    istep = np.int32(step)
+    for sweep in range(2):
+        for t in range(todo.shape[0]):
+            y = todo[t] // w
+            x = todo[t] - y * w
+            if labels[y, x] == 0:
+                dv = d[y + 1, x + 1]  # d has a one-pixel border
+                for ny in range(max(0, y - 1), min(h, y + 2)):
+                    for nx in range(max(0, x - 1), min(w, x + 2)):
+                        lab = labels[ny, nx]
+                        if lab != 0 and labels[y, x] == 0:
+                            dn = d[ny + 1, nx + 1]
+                            if dv == 0 or (dn != 0 and abs(dn - dv) < istep):
+                                labels[y, x] = lab
+
+
+def depth_components(mask: np.ndarray, depth: np.ndarray, origin: tuple[int, int], step: float):
+    """8-connected components of ``mask`` (a sub-image whose pixel (0, 0) is ``origin`` of
+    ``depth``) that do not cross depth jumps of ``step`` mm or more. Returns (labels int32, n)
+    as cv2.connectedComponents (0 = background). Pixels along a jump, and pixels without
+    depth, join a neighbouring component afterwards (never joining two)."""
+    d, cut, todo = _depth_cut(mask, depth, origin[0], origin[1], float(step))
+    n, labels = cv2.connectedComponents(cut, connectivity=8, ltype=cv2.CV_32S)
+    _reattach(todo, d, labels, float(step))
+    return labels, n
+
+
+def clean(mask: np.ndarray, min_group: int, close_size: int, min_blob: int, n_largest: int,
+          depth: np.ndarray | None = None, split_mm: float = 0.0, rays: tuple | None = None,
+          gate: SeedGate | None = None, join_m: float = 0.0) -> np.ndarray:
+    """The thesis's cleaning: drop groups < min_group, close, drop < min_blob, keep n_largest.
+
+    With ``depth`` (and the intrinsics' ``rays``) the blobs of the last two steps are split where
+    the depth jumps by ``split_mm`` or more (the gown seen in front of the blue cupboard is not one
+    blob with it), pieces within ``join_m`` of the largest are kept with it, and with a ``gate``
+    only the blobs it accepts compete. Without depth: the thesis's steps exactly."""
+    if n_largest == 0:
+        return np.zeros_like(mask)
+    use_depth = depth is not None and rays is not None
+
+    def fn(m, origin):
+        if min_group > 1:
+            m = keep_components(m, min_group)
+        if close_size > 1:
+            m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, ellipse(close_size))
+        if not use_depth:
+            return keep_components(m, min_blob, n_largest)
+        if split_mm > 0:
+            labels, n = depth_components(m, depth, origin, split_mm)
+        else:
+            n, labels = cv2.connectedComponents(m, connectivity=8, ltype=cv2.CV_32S)
+        out = np.zeros(m.shape, dtype=np.uint8)
+        if n > 1:
+            keep = select_blobs(labels, n, depth, origin, rays[0], rays[1], min_blob, n_largest, gate, join_m)
+            _write_kept(labels, keep, out)
+        return out
+
+    return on_roi(mask, close_size // 2 + 1, fn, with_origin=True)
+
+
+# -- the colour step -----------------------------------------------------------------------------
+
+@dataclass
+class ColourSeeds:
+    seed: np.ndarray  # (H, W) uint8 0/255: gown blob | glove blobs
+    table: np.ndarray  # (H, W) uint8 0/255: the green drape (not dilated)
+    gown: np.ndarray
+    gloves: np.ndarray
+    coloured_rows: tuple[int, int]  # first and one-past-last row with any colour (0, 0 = none)
+
+    @property
+    def has_colour(self) -> bool:
+        return self.coloured_rows[1] > self.coloured_rows[0]
+
+
+def check_colour(colour: np.ndarray, shape: tuple[int, int] | None = None) -> np.ndarray:
+    if not isinstance(colour, np.ndarray) or colour.ndim != 3 or colour.shape[2] != 3:
+        raise DetectionError(f"colour must be an (H, W, 3) bgr8 array, got "
+                             f"{getattr(colour, 'shape', type(colour).__name__)}")
+    if colour.dtype != np.uint8:
+        raise DetectionError(f"colour must be uint8 (bgr8), got {colour.dtype}")
+    if shape is not None and colour.shape[:2] != tuple(shape):
+        raise DetectionError(f"colour is {colour.shape[1]}x{colour.shape[0]}, expected {shape[1]}x{shape[0]} "
+                             "(registered to the depth grid)")
+    return np.ascontiguousarray(colour)
+
+
+def coloured_row_span(rows: np.ndarray) -> tuple[int, int]:
+    idx = np.flatnonzero(rows)
+    if idx.size == 0:
+        return (0, 0)
+    return (int(idx[0]), int(idx[-1]) + 1)
+
+
+def colour_seeds(colour: np.ndarray, cfg: ColourConfig = ColourConfig(), depth: np.ndarray | None = None,
+                 rays: tuple | None = None, gate: SeedGate | None = None) -> ColourSeeds:
+    """Seed mask (gown blob + glove blobs) and table mask of one registered bgr8 image.
+
+    With ``depth`` and ``rays`` (points._rays of the intrinsics), blobs are split at depth jumps
+    of ``cfg.split_depth_mm`` and gown pieces within ``cfg.gown_join_m`` of the largest kept; with
+    a ``gate`` (extrinsics + ``cfg.seed_zone``) only blobs whose 3D centroid is inside the zone
+    compete for "largest"."""
+    masks, rows = hsv_masks(colour, [cfg.gown, cfg.glove, cfg.table])
+    span = coloured_row_span(rows)
+    if span[1] <= span[0]:
+        z = np.zeros(masks.shape[1:], dtype=np.uint8)
+        return ColourSeeds(z, z.copy(), z.copy(), z.copy(), span)
+    sp = cfg.split_depth_mm
+    gown = clean(masks[0], cfg.min_group_px, cfg.close_px, cfg.min_blob_px, cfg.gown_blobs, depth, sp, rays, gate,
+                 cfg.gown_join_m)
+    gloves = clean(masks[1], cfg.min_group_px, cfg.close_px, cfg.min_blob_px, cfg.glove_blobs, depth, sp, rays, gate)
+    table = masks[2]
+    if cfg.table_open_px > 1:
+        table = open_(table, cfg.table_open_px)
+    if cfg.table_min_group_px > 1:
+        table = keep_components(table, cfg.table_min_group_px)
+    return ColourSeeds(cv2.bitwise_or(gown, gloves), table, gown, gloves, span)

@@ -1,0 +1,187 @@
+"""One camera's person segmentation: the one call a segmenter node makes per synced frame.
+
+``PersonSegmenter(config, intrinsics, mode='colour')`` runs the thesis's colour seeds + region
+growing (3.2.1.1); ``mode='background'`` the depth background subtraction (3.2.1.2), whose model
+is learnt from the first ``background.n_frames`` frames it is given (those frames return an empty
+result with status ``learning_background``) or set with :meth:`PersonSegmenter.set_background`.
+Both segment the robot from its seed box (appendix A) and keep it out of the person (in colour
+mode the robot is grown first, off the table and the person's colours, and the person's grow may
+not enter it), and turn the masks into camera-frame clouds (3.2.2).
+
+Given the camera's extrinsics (``T_world_cam``, camera -> workcell), the additions that need
+the workcell frame switch on: the floor band, the clinician's zone for the colour blobs, the
+table's top height, the robot's reach box and the workcell box of the point filter.
+
+Input that cannot be a Kinect frame (wrong size or dtype) raises :class:`DetectionError`; a frame
+without any colour (colour mode), without seeds or with nothing in the foreground gives an empty
+result whose ``status`` says why.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import cv2
+import numpy as np
+
+from ..camera import Intrinsics
+from .background import BackgroundModel
+from .colour import SeedGate, check_colour, colour_seeds, dilate
+from .config import MODES, DetectionConfig, DetectionError
+from .points import _rays, check_intrinsics, filter_points, floor_limit_mm, mask_to_points, organised_to_points
+from .region_growing import Zone, check_depth, grow_from_colour, table_exclusion
+from .robot import segment_robot
+
+STATUS_OK = "ok"
+STATUS_NO_COLOUR = "no_colour"  # colour mode, the colour image is all black
+STATUS_NO_SEEDS = "no_seeds"  # colour mode, no gown or glove pixels
+STATUS_LEARNING = "learning_background"  # background mode, frame used to learn the model
+STATUS_EMPTY = "empty"  # nothing segmented
+
+
+@dataclass
+class SegmentationResult:
+    mask: np.ndarray  # (H, W) uint8 0/255 person mask
+    points_cam: np.ndarray  # (N, 3) float32 person points, camera optical frame, metres
+    robot_mask: np.ndarray  # (H, W) uint8 0/255
+    robot_points: np.ndarray  # (M, 3) float32
+    status: str = STATUS_OK
+    saturated: bool = False  # the region growing hit max_iterations (a runaway grow)
+    info: dict = field(default_factory=dict)
+
+    @property
+    def empty(self) -> bool:
+        return len(self.points_cam) == 0
+
+
+def _empty_result(shape: tuple[int, int], status: str, robot_mask=None, robot_points=None) -> SegmentationResult:
+    z = np.zeros(shape, dtype=np.uint8)
+    return SegmentationResult(z, np.zeros((0, 3), np.float32), z.copy() if robot_mask is None else robot_mask,
+                              np.zeros((0, 3), np.float32) if robot_points is None else robot_points, status)
+
+
+class PersonSegmenter:
+    """Person (and robot) segmentation of one camera.
+
+    Args:
+        config: a :class:`DetectionConfig`, or a mapping for :meth:`DetectionConfig.from_dict`
+            (over :meth:`DetectionConfig.for_camera` defaults when ``camera`` is given).
+        intrinsics: the camera_info of the depth stream (its size is the frames' size).
+        mode: ``'colour'`` or ``'background'``; overrides ``config.mode`` when given.
+        T_world_cam: optional 4x4 camera -> workcell transform; enables the floor exclusion and
+            the workcell box of the point filter.
+        camera: optional camera name, for the per-camera defaults when ``config`` is a mapping.
+        near: whether the camera is a near one (background threshold), default from ``camera``.
+    """
+
+    def __init__(self, config: DetectionConfig | Mapping[str, Any] | None, intrinsics: Intrinsics,
+                 mode: str | None = None, *, T_world_cam: np.ndarray | None = None, camera: str | None = None,
+                 near: bool | None = None):
+        if config is None or isinstance(config, Mapping):
+            base = (DetectionConfig.for_camera(camera or "", near=near) if camera or near is not None
+                    else DetectionConfig())
+            config = DetectionConfig.from_dict(config or {}, base)
+        if not isinstance(config, DetectionConfig):
+            raise DetectionError(f"config must be a DetectionConfig or a mapping, got {type(config).__name__}")
+        mode = config.mode if mode is None else mode
+        if mode not in MODES:
+            raise DetectionError(f"mode must be 'colour' or 'background', got {mode!r}")
+        if not isinstance(intrinsics, Intrinsics):
+            raise DetectionError(f"intrinsics must be an Intrinsics, got {type(intrinsics).__name__}")
+        self.config = config
+        self.mode = mode
+        self.intrinsics = intrinsics
+        self.shape = (intrinsics.height, intrinsics.width)
+        check_intrinsics(intrinsics, self.shape)
+        self.T_world_cam = None if T_world_cam is None else np.asarray(T_world_cam, dtype=np.float64)
+        self._floor: np.ndarray | None = None
+        self._robot_zone: Zone | None = None
+        self._table_top: np.ndarray | None = None
+        if self.T_world_cam is not None:
+            if config.growing.table_max_height_m is not None:
+                self._table_top = floor_limit_mm(intrinsics, self.T_world_cam, config.growing.table_max_height_m)
+            self._floor = floor_limit_mm(intrinsics, self.T_world_cam, config.growing.floor_margin_m)
+            if config.robot.zone is not None:
+                self._robot_zone = Zone.make(intrinsics, self.T_world_cam, config.robot.zone)
+        self.background = BackgroundModel(config.background, self.shape)
+
+    # -- background mode ---------------------------------------------------------------------
+    def set_background(self, empty_depth: np.ndarray) -> None:
+        """Use a depth image of the empty scene as the background model."""
+        self.background.set(empty_depth)
+
+    def reset(self) -> None:
+        """Forget the background model (it is learnt again from the next frames)."""
+        self.background.reset()
+
+    # -- the per-frame call --------------------------------------------------------------------
+    def segment(self, depth: np.ndarray, colour: np.ndarray | None = None,
+                organised_points: np.ndarray | None = None) -> SegmentationResult:
+        """Segment one synced frame: depth (H, W) uint16 mm, colour (H, W, 3) bgr8 registered to
+        depth (colour mode only), optionally the organised (H, W, 3) cloud to take points from."""
+        depth = check_depth(depth, self.shape)
+        if organised_points is not None:
+            op = np.asarray(organised_points)
+            if op.ndim != 3 or op.shape[:2] != self.shape or op.shape[2] < 3:
+                raise DetectionError(f"organised points must be {self.shape + (3,)}, got {op.shape}")
+        cfg = self.config
+        info: dict[str, Any] = {}
+        saturated = False
+        robot = None
+        if self.mode == "colour":
+            if colour is None:
+                raise DetectionError("colour mode needs the registered colour image")
+            colour = check_colour(colour, self.shape)
+            gate = None
+            if self.T_world_cam is not None and cfg.colour.seed_zone is not None:
+                gate = SeedGate(self.T_world_cam, cfg.colour.seed_zone)
+            seeds = colour_seeds(colour, cfg.colour, depth, _rays(self.intrinsics), gate)
+            if not seeds.has_colour:
+                return _empty_result(self.shape, STATUS_NO_COLOUR)
+            # the robot first, kept off the table and the person's colour
+            table_ex = table_exclusion(seeds.table, depth, cfg.growing.table_dilate_px, cfg.growing.table_front_mm,
+                                       self._table_top)
+            robot = segment_robot(depth, cfg.robot, cv2.bitwise_or(table_ex, seeds.seed), self._robot_zone)
+            robot_excl = dilate(robot.mask, cfg.robot.remove_dilate_px) if robot.result is not None else None
+            if not seeds.seed.any():
+                z = np.zeros(self.shape, np.uint8)
+                return self._finish(z, z, robot, depth, organised_points, STATUS_NO_SEEDS, False, info)
+            floor = self._floor if cfg.growing.use_floor else None
+            grow = grow_from_colour(depth, seeds, cfg.growing, floor, robot_excl, table_ex)
+            mask, pmask = grow.mask, grow.points_mask
+            saturated = grow.result.saturated
+            info["iterations"] = grow.result.iterations
+        else:
+            if not self.background.ready:
+                self.background.add(depth)
+                return _empty_result(self.shape, STATUS_LEARNING)
+            robot = segment_robot(depth, cfg.robot, None, self._robot_zone)
+            floor = self._floor if cfg.background.use_floor else None
+            mask, raw = self.background.foreground(depth, limit_mm=floor, min_depth_mm=cfg.points.min_depth_mm,
+                                                   with_raw=True)  # raw: the pixels for the points
+            if robot.result is not None:
+                keep_out = cv2.bitwise_not(dilate(robot.mask, cfg.robot.remove_dilate_px))
+                mask = cv2.bitwise_and(mask, keep_out)
+                raw = cv2.bitwise_and(raw, keep_out)
+            pmask = raw if cfg.background.points_before_close else mask
+        return self._finish(mask, pmask, robot, depth, organised_points, None, saturated, info)
+
+    def _finish(self, mask, pmask, robot, depth, organised_points, status, saturated, info) -> SegmentationResult:
+        points = self._points(pmask, depth, organised_points)
+        robot_points = (self._points(robot.mask, depth, organised_points, filter_far=False)
+                        if robot.result is not None else np.zeros((0, 3), np.float32))
+        if status is None:
+            status = STATUS_OK if len(points) else STATUS_EMPTY
+        return SegmentationResult(mask, points, robot.mask, robot_points, status, saturated, info)
+
+    def _points(self, mask: np.ndarray, depth: np.ndarray, organised: np.ndarray | None,
+                filter_far: bool = True) -> np.ndarray:
+        pc = self.config.points
+        if organised is not None:
+            pts = organised_to_points(mask, organised, pc.min_depth_mm * 1e-3, pc.max_depth_mm * 1e-3)
+        else:
+            pts = mask_to_points(mask, depth, self.intrinsics, pc.min_depth_mm, pc.max_depth_mm)
+        if filter_far:
+            pts = filter_points(pts, pc, self.T_world_cam)
+        return pts

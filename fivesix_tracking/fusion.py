@@ -1,0 +1,632 @@
+"""Merging the cameras' person clouds in the workcell frame (thesis 3.2.3).
+
+- :func:`extrinsics_matrix`: a camera's calibration (translation + quaternion x y z w, camera ->
+  workcell, as the config holds it) as a 4x4 matrix.
+- :func:`merge_clouds`: 1 to 8 camera-frame clouds transformed and concatenated; a camera may be
+  missing from a set (``None``, empty, or absent), NaN/inf rows are dropped.
+- :func:`statistical_outlier_filter`: Matlab ``pcdenoise``: per point the mean distance to its
+  ``k`` nearest neighbours; points whose mean is beyond ``mean + std_ratio * sd`` of those means
+  are removed. The neighbours come from a hashed grid searched cell by cell, then shell by shell
+  where needed (a numba kernel; float32 distances, exact otherwise up to ``max_search_m``: a
+  neighbour further than that counts as ``max_search_m``, which only ever marks an outlier).
+  scipy's cKDTree gives the same numbers 2-4x slower on this machine.
+- :func:`voxel_grid` / :func:`merge_voxel`: down-sampling, one centroid per occupied voxel
+  (by default 1.5 cm, before the filter; see :class:`FusionConfig`).
+- :class:`CloudFusion`: the fusion node's per-frame call, with a :class:`FusionConfig`.
+
+All kernels are single-threaded on purpose: on the shared 2-core machine numba's worker threads
+lost more to contention (2x slower under load) than they gained.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+from numba import njit
+
+from .transforms import from_translation_quat
+
+MAX_CAMERAS = 8
+
+
+class FusionError(ValueError):
+    """Bad extrinsics, clouds or fusion config. The message names the camera or key."""
+
+
+# -- extrinsics ---------------------------------------------------------------------------------
+
+def extrinsics_matrix(translation: Iterable[float], quaternion: Iterable[float]) -> np.ndarray:
+    """4x4 camera -> workcell transform from a translation (m) and a quaternion (x, y, z, w)."""
+    try:
+        t = np.asarray(list(translation), dtype=np.float64)
+        q = np.asarray(list(quaternion), dtype=np.float64)
+    except (TypeError, ValueError):
+        raise FusionError(f"extrinsics need 3 translation and 4 quaternion numbers, got {translation!r}, "
+                          f"{quaternion!r}") from None
+    if t.shape != (3,) or not np.all(np.isfinite(t)):
+        raise FusionError(f"translation must be 3 finite numbers, got {translation!r}")
+    if q.shape != (4,) or not np.all(np.isfinite(q)):
+        raise FusionError(f"quaternion must be 4 finite numbers (x, y, z, w), got {quaternion!r}")
+    n = float(np.linalg.norm(q))
+    if n < 1e-6:
+        raise FusionError(f"quaternion {list(q)} has zero norm")
+    if abs(n - 1.0) > 1e-3:
+        raise FusionError(f"quaternion {list(q)} is not unit length (norm {n:.6f})")
+    return from_translation_quat(t, q)
+
+
+def check_transform(T: Any, name: str = "transform") -> np.ndarray:
+    T = np.asarray(T, dtype=np.float64)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise FusionError(f"{name}: expected a finite 4x4 matrix, got shape {T.shape}")
+    R = T[:3, :3]
+    if not np.allclose(R @ R.T, np.eye(3), atol=1e-4) or np.linalg.det(R) < 0 or not np.allclose(T[3], [0, 0, 0, 1]):
+        raise FusionError(f"{name}: not a rigid transform (rotation not orthonormal or bottom row not 0 0 0 1)")
+    return T
+
+
+# -- merging ------------------------------------------------------------------------------------
+
+def _as_cloud(pts: Any, name: str) -> np.ndarray:
+    if pts is None:
+        return np.zeros((0, 3), np.float32)
+    p = np.asarray(pts)
+    if p.size == 0:
+        return np.zeros((0, 3), np.float32)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise FusionError(f"{name}: cloud must be (N, 3), got {p.shape}")
+    if not np.issubdtype(p.dtype, np.floating):
+        raise FusionError(f"{name}: cloud must be floating point, got {p.dtype}")
+    return p
+
+
+@njit(cache=True)
+def _transform_into(p, R, t, out, start):
+    n = p.shape[0]
+    j = start
+    for i in range(n):
+        x = p[i, 0]
+        y = p[i, 1]
+        z = p[i, 2]
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+            continue
+        out[j, 0] = R[0, 0] * x + R[0, 1] * y + R[0, 2] * z + t[0]
+        out[j, 1] = R[1, 0] * x + R[1, 1] * y + R[1, 2] * z + t[1]
+        out[j, 2] = R[2, 0] * x + R[2, 1] * y + R[2, 2] * z + t[2]
+        j += 1
+    return j
+
+
+def transform_points(points: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """(N, 3) float32 points through a 4x4 transform; NaN/inf rows dropped."""
+    p = _as_cloud(points, "points")
+    out = np.empty((len(p), 3), np.float32)
+    T = np.asarray(T, dtype=np.float64)
+    n = _transform_into(np.ascontiguousarray(p, dtype=np.float32), T[:3, :3].astype(np.float32),
+                        T[:3, 3].astype(np.float32), out, 0)
+    return out[:n]
+
+
+def merge_clouds(clouds: Mapping[str, Any] | list, transforms: Mapping[str, np.ndarray] | list,
+                 return_counts: bool = False):
+    """Concatenate camera-frame clouds in the workcell frame.
+
+    ``clouds``: {camera: (N, 3) array or None} (or a list, matched to a list of transforms);
+    ``transforms``: {camera: 4x4 camera -> workcell}. Missing/None/empty clouds are skipped.
+    Returns (M, 3) float32 (and {camera: points kept} with ``return_counts``).
+    """
+    if isinstance(clouds, (list, tuple)):
+        if not isinstance(transforms, (list, tuple)) or len(transforms) != len(clouds):
+            raise FusionError("a list of clouds needs a list of as many transforms")
+        clouds = {str(i): c for i, c in enumerate(clouds)}
+        transforms = {str(i): T for i, T in enumerate(transforms)}
+    if not isinstance(clouds, Mapping):
+        raise FusionError(f"clouds must be a mapping camera -> (N, 3), got {type(clouds).__name__}")
+    if len(clouds) > MAX_CAMERAS:
+        raise FusionError(f"at most {MAX_CAMERAS} cameras can be merged, got {len(clouds)}")
+    items = []
+    for name, pts in clouds.items():
+        p = _as_cloud(pts, str(name))
+        if len(p) == 0:
+            continue
+        if name not in transforms:
+            raise FusionError(f"{name}: no extrinsics for this camera")
+        items.append((name, np.ascontiguousarray(p, dtype=np.float32), check_transform(transforms[name], str(name))))
+    total = sum(len(p) for _, p, _ in items)
+    out = np.empty((total, 3), np.float32)
+    j = 0
+    counts = {}
+    for name, p, T in items:
+        j2 = _transform_into(p, T[:3, :3].astype(np.float32), T[:3, 3].astype(np.float32), out, j)
+        counts[name] = j2 - j
+        j = j2
+    out = out[:j]
+    return (out, counts) if return_counts else out
+
+
+# -- the hashed voxel grid -----------------------------------------------------------------------
+
+_EMPTY = np.int64(-(2 ** 62))
+
+
+@njit(cache=True)
+def _hash(key, mask):
+    # Fibonacci hashing: the high bits of key * 2^64/phi (every key bit reaches them)
+    h = np.uint64(key) * np.uint64(0x9E3779B97F4A7C15)
+    return np.int64((h >> np.uint64(40)) & np.uint64(mask))
+
+
+@njit(cache=True)
+def _cell_key(ix, iy, iz):
+    # 21 bits per axis (cells within +-1e6 of the origin cell)
+    return ((ix + 1048576) << 42) | ((iy + 1048576) << 21) | (iz + 1048576)
+
+
+@njit(cache=True)
+def _build_grid(points, cell):
+    """Hash grid: returns (cell coords (N,3), table keys, table start, table count, order)."""
+    n = points.shape[0]
+    size = 1
+    while size < 2 * n + 2:
+        size *= 2
+    mask = size - 1
+    tkeys = np.full(size, _EMPTY, dtype=np.int64)
+    tcount = np.zeros(size, dtype=np.int64)
+    slot_of = np.empty(n, dtype=np.int64)
+    coords = np.empty((n, 3), dtype=np.int64)
+    inv = 1.0 / cell
+    for i in range(n):
+        ix = int(math.floor(points[i, 0] * inv))
+        iy = int(math.floor(points[i, 1] * inv))
+        iz = int(math.floor(points[i, 2] * inv))
+        coords[i, 0] = ix
+        coords[i, 1] = iy
+        coords[i, 2] = iz
+        k = _cell_key(ix, iy, iz)
+        s = _hash(k, mask)
+        while tkeys[s] != _EMPTY and tkeys[s] != k:
+            s = (s + 1) & mask
+        tkeys[s] = k
+        tcount[s] += 1
+        slot_of[i] = s
+    tstart = np.zeros(size, dtype=np.int64)
+    acc = 0
+    for s in range(size):
+        tstart[s] = acc
+        acc += tcount[s]
+    fill = tstart.copy()
+    order = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        s = slot_of[i]
+        order[fill[s]] = i
+        fill[s] += 1
+    return coords, tkeys, tstart, tcount, order
+
+
+@njit(cache=True)
+def _find(tkeys, k, mask):
+    s = _hash(k, mask)
+    while True:
+        tk = tkeys[s]
+        if tk == k:
+            return s
+        if tk == _EMPTY:
+            return -1
+        s = (s + 1) & mask
+
+
+@njit(cache=True)
+def _insert(best, d):
+    k = best.shape[0]
+    if d < best[k - 1]:
+        q = k - 1
+        while q > 0 and best[q - 1] > d:
+            best[q] = best[q - 1]
+            q -= 1
+        best[q] = d
+
+
+@njit(cache=True)
+def _shell_search(points, i, cx, cy, cz, cell, margin, best, tkeys, tstart, tcount, order, mask, s0, max_shell):
+    """Continue a k-NN search of point i from shell s0 until the k-th distance is guaranteed."""
+    k = best.shape[0]
+    px = points[i, 0]
+    py = points[i, 1]
+    pz = points[i, 2]
+    s = s0
+    while s <= max_shell:
+        for dx in range(-s, s + 1):
+            for dy in range(-s, s + 1):
+                edge = abs(dx) == s or abs(dy) == s
+                step = 1 if edge else 2 * s
+                dz = -s
+                while dz <= s:
+                    slot = _find(tkeys, _cell_key(cx + dx, cy + dy, cz + dz), mask)
+                    if slot >= 0:
+                        for m in range(tstart[slot], tstart[slot] + tcount[slot]):
+                            j = order[m]
+                            if j != i:
+                                ex = points[j, 0] - px
+                                ey = points[j, 1] - py
+                                ez = points[j, 2] - pz
+                                _insert(best, math.sqrt(ex * ex + ey * ey + ez * ez))
+                    dz += step
+        if best[k - 1] <= s * cell + margin:
+            return
+        s += 1
+
+
+# the 27 cells around a cell, nearest first (itself, 6 faces, 12 edges, 8 corners): the k-th
+# distance shrinks early, so most far cells are skipped by their box distance
+_OFFSETS27 = np.array(sorted(((a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)),
+                             key=lambda o: (abs(o[0]) + abs(o[1]) + abs(o[2]), o)), dtype=np.int64)
+
+
+_FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}  # fastmath without assuming no inf/NaN
+_BIG32 = np.float32(1e30)
+
+
+@njit(cache=True, fastmath=_FAST)
+def _knn_cells(X, Y, Z, C, cell, k, max_shell, cstart, ccount, c0, c1, tkeys, tstart, tcount, offs, P, ident,
+               out_sorted):
+    """k-NN mean distances of the points of cells c0:c1 (one worker's share). ``X, Y, Z`` (float32)
+    and ``C`` are the points and their cell coords sorted by cell; cell j holds
+    [cstart[j], +ccount[j]). Per cell, the points of the 27 cells around it (itself first) are
+    gathered once; each of its points scans them (a vectorised float32 loop) for its k nearest
+    (float32 distances: relative error ~1e-7; ``P`` is float64 for the shell search)."""
+    mask = tkeys.shape[0] - 1
+    cap_d = max_shell * cell
+    cap = 512
+    bx = np.empty(cap, dtype=np.float32)
+    by = np.empty(cap, dtype=np.float32)
+    bz = np.empty(cap, dtype=np.float32)
+    d2 = np.empty(cap, dtype=np.float32)
+    best = np.empty(k, dtype=np.float32)
+    dist = np.empty(k, dtype=np.float64)
+    rs = np.empty(27, dtype=np.int64)
+    re = np.empty(27, dtype=np.int64)
+    for c in range(c0, c1):
+        a0 = cstart[c]
+        nc = ccount[c]
+        cx = C[a0, 0]
+        cy = C[a0, 1]
+        cz = C[a0, 2]
+        ns = 0
+        q = 0
+        for o in range(27):
+            sl = _find(tkeys, _cell_key(cx + offs[o, 0], cy + offs[o, 1], cz + offs[o, 2]), mask)
+            if sl >= 0:
+                rs[ns] = tstart[sl]
+                re[ns] = tstart[sl] + tcount[sl]
+                q += tcount[sl]
+                ns += 1
+        if q > cap:
+            while cap < q:
+                cap *= 2
+            bx = np.empty(cap, dtype=np.float32)
+            by = np.empty(cap, dtype=np.float32)
+            bz = np.empty(cap, dtype=np.float32)
+            d2 = np.empty(cap, dtype=np.float32)
+        q = 0
+        for r in range(ns):  # offs[0] is (0, 0, 0): the cell's own points come first, at 0..nc
+            for j in range(rs[r], re[r]):
+                bx[q] = X[j]
+                by[q] = Y[j]
+                bz[q] = Z[j]
+                q += 1
+        for ii in range(nc):
+            px = bx[ii]
+            py = by[ii]
+            pz = bz[ii]
+            for t in range(q):
+                ex = bx[t] - px
+                ey = by[t] - py
+                ez = bz[t] - pz
+                d2[t] = ex * ex + ey * ey + ez * ez
+            d2[ii] = _BIG32  # not itself
+            for t in range(k):
+                best[t] = _BIG32
+            thr = _BIG32
+            for t in range(q):
+                x = d2[t]
+                if x < thr:
+                    m = k - 1
+                    while m > 0 and best[m - 1] > x:
+                        best[m] = best[m - 1]
+                        m -= 1
+                    best[m] = x
+                    thr = best[k - 1]
+            i = a0 + ii
+            for t in range(k):
+                dist[t] = math.sqrt(best[t]) if best[t] < _BIG32 else np.inf
+            fx = P[i, 0] - cx * cell
+            fy = P[i, 1] - cy * cell
+            fz = P[i, 2] - cz * cell
+            margin = max(0.0, min(min(fx, cell - fx), min(min(fy, cell - fy), min(fz, cell - fz))))
+            if not dist[k - 1] <= cell + margin and max_shell >= 2:
+                _shell_search(P, i, cx, cy, cz, cell, margin, dist, tkeys, tstart, tcount, ident, mask,
+                              2, max_shell)
+            tot = 0.0
+            for t in range(k):
+                tot += min(dist[t], cap_d)
+            out_sorted[i] = tot / k
+
+
+@njit(cache=True)
+def _knn_mean(points, cell, k, max_shell, n_chunks, offs):
+    """Mean distance to the k nearest other points, cell by cell: the points are sorted by cell,
+    the 27 cells around a cell looked up once for all its points; a point whose k-th distance is
+    not yet certain (beyond its cell's margin + one cell) continues shell by shell."""
+    n = points.shape[0]
+    coords, tkeys, tstart, tcount, order = _build_grid(points, cell)
+    size = tkeys.shape[0]
+    P = np.empty((n, 3), dtype=np.float64)
+    X = np.empty(n, dtype=np.float32)
+    Y = np.empty(n, dtype=np.float32)
+    Z = np.empty(n, dtype=np.float32)
+    C = np.empty((n, 3), dtype=np.int64)
+    for m in range(n):
+        i = order[m]
+        P[m, 0] = points[i, 0]
+        P[m, 1] = points[i, 1]
+        P[m, 2] = points[i, 2]
+        X[m] = points[i, 0]
+        Y[m] = points[i, 1]
+        Z[m] = points[i, 2]
+        C[m, 0] = coords[i, 0]
+        C[m, 1] = coords[i, 1]
+        C[m, 2] = coords[i, 2]
+    ident = np.arange(n)
+    nocc = 0
+    for s in range(size):
+        if tcount[s] > 0:
+            nocc += 1
+    cstart = np.empty(nocc, dtype=np.int64)
+    ccount = np.empty(nocc, dtype=np.int64)
+    j = 0
+    for s in range(size):
+        if tcount[s] > 0:
+            cstart[j] = tstart[s]
+            ccount[j] = tcount[s]
+            j += 1
+    out_sorted = np.empty(n, dtype=np.float64)
+    # (serial on purpose: numba's threads cost more than they give on a shared 2-core machine,
+    # where the fusion node runs beside four segmenters and the tracker)
+    for ch in range(n_chunks):
+        c0 = nocc * ch // n_chunks
+        c1 = nocc * (ch + 1) // n_chunks
+        _knn_cells(X, Y, Z, C, cell, k, max_shell, cstart, ccount, c0, c1, tkeys, tstart, tcount, offs, P, ident,
+                   out_sorted)
+    out = np.empty(n, dtype=np.float64)
+    for m in range(n):
+        out[order[m]] = out_sorted[m]
+    return out
+
+
+def knn_mean_distance(points: np.ndarray, k: int = 4, cell_m: float = 0.025, max_search_m: float = 0.1) -> np.ndarray:
+    """Per point the mean distance to its k nearest other points (capped at ``max_search_m``)."""
+    p = np.ascontiguousarray(_as_cloud(points, "points"), dtype=np.float64)
+    if len(p) == 0:
+        return np.zeros(0)
+    if not np.all(np.isfinite(p)):
+        raise FusionError("points contain NaN or inf; merge_clouds drops them")
+    if k < 1 or cell_m <= 0 or max_search_m <= 0:
+        raise FusionError(f"need k >= 1, cell_m > 0 and max_search_m > 0, got {k}, {cell_m}, {max_search_m}")
+    shells = max(1, int(math.ceil(max_search_m / cell_m)))
+    return _knn_mean(p, float(cell_m), int(k), shells, 1, _OFFSETS27)
+
+
+def statistical_outlier_filter(points: np.ndarray, k: int = 4, std_ratio: float = 1.0, cell_m: float = 0.025,
+                               max_search_m: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
+    """Matlab pcdenoise: remove points whose mean k-NN distance is above mean + std_ratio * sd.
+
+    Returns (kept points, boolean keep mask over the input)."""
+    p = _as_cloud(points, "points")
+    if len(p) <= k:
+        return np.asarray(p, np.float32).reshape(-1, 3), np.ones(len(p), dtype=bool)
+    d = knn_mean_distance(p, k, cell_m, max_search_m)
+    thr = d.mean() + std_ratio * d.std()
+    keep = d <= thr
+    return np.ascontiguousarray(p[keep], dtype=np.float32), keep
+
+
+@njit(cache=True)
+def _voxel_accumulate(p, R, t, inv, tkeys, acc, occupied, limit):
+    """Transform (R, t) the points of ``p`` and add them to the voxel hash (``tkeys``; ``acc``
+    rows: x, y, z sums and count). NaN/inf rows are skipped; consecutive points in one voxel
+    (raster order) reuse the last slot. Stops when more than ``limit`` slots are in use.
+    Returns (points added, slots in use, finished)."""
+    mask = tkeys.shape[0] - 1
+    last_key = _EMPTY
+    last_slot = -1
+    added = 0
+    for i in range(p.shape[0]):
+        x0 = p[i, 0]
+        y0 = p[i, 1]
+        z0 = p[i, 2]
+        if not (math.isfinite(x0) and math.isfinite(y0) and math.isfinite(z0)):
+            continue
+        x = R[0, 0] * x0 + R[0, 1] * y0 + R[0, 2] * z0 + t[0]
+        y = R[1, 0] * x0 + R[1, 1] * y0 + R[1, 2] * z0 + t[1]
+        z = R[2, 0] * x0 + R[2, 1] * y0 + R[2, 2] * z0 + t[2]
+        k = _cell_key(int(math.floor(x * inv)), int(math.floor(y * inv)), int(math.floor(z * inv)))
+        if k == last_key:
+            s = last_slot
+        else:
+            s = _hash(k, mask)
+            while tkeys[s] != _EMPTY and tkeys[s] != k:
+                s = (s + 1) & mask
+            if tkeys[s] == _EMPTY:
+                if occupied >= limit:
+                    return added, occupied, False
+                tkeys[s] = k
+                occupied += 1
+            last_key = k
+            last_slot = s
+        acc[s, 0] += x
+        acc[s, 1] += y
+        acc[s, 2] += z
+        acc[s, 3] += 1.0
+        added += 1
+    return added, occupied, True
+
+
+@njit(cache=True)
+def _voxel_extract(acc, n):
+    out = np.empty((n, 3), dtype=np.float32)
+    v = 0
+    for s in range(acc.shape[0]):
+        c = acc[s, 3]
+        if c > 0:
+            out[v, 0] = acc[s, 0] / c
+            out[v, 1] = acc[s, 1] / c
+            out[v, 2] = acc[s, 2] / c
+            v += 1
+    return out
+
+
+_I3 = np.eye(3, dtype=np.float64)
+_Z3 = np.zeros(3, dtype=np.float64)
+
+
+def _voxelise(items, voxel_m: float):
+    """items: [(name, (N, 3) points, R, t)]. A hash table sized for half the points first (a
+    1-1.5 cm grid holds a third to a sixth of them), doubled and redone if it fills."""
+    total = sum(len(p) for _, p, _, _ in items)
+    size = 1024
+    while size < total:
+        size *= 2
+    inv = 1.0 / float(voxel_m)
+    while True:
+        tkeys = np.full(size, _EMPTY, dtype=np.int64)
+        acc = np.zeros((size, 4), dtype=np.float64)
+        occupied, counts, ok = 0, {}, True
+        for name, p, R, t in items:
+            added, occupied, ok = _voxel_accumulate(p, R, t, inv, tkeys, acc, occupied, size // 2)
+            if not ok:
+                break
+            counts[name] = int(added)
+        if ok:
+            return _voxel_extract(acc, occupied), counts
+        size *= 4
+
+
+def voxel_grid(points: np.ndarray, voxel_m: float) -> np.ndarray:
+    """One centroid per occupied voxel of size ``voxel_m`` (deterministic order); NaN rows dropped."""
+    p = _as_cloud(points, "points")
+    if len(p) == 0 or voxel_m <= 0:
+        return np.asarray(p, np.float32).reshape(-1, 3)
+    return _voxelise([("", np.ascontiguousarray(p), _I3, _Z3)], voxel_m)[0]
+
+
+def merge_voxel(clouds: Mapping[str, Any], transforms: Mapping[str, np.ndarray], voxel_m: float):
+    """merge_clouds and voxel_grid in one pass (no merged copy). Returns (centroids, per-camera
+    counts of points added)."""
+    items = []
+    for name, pts in clouds.items():
+        p = _as_cloud(pts, str(name))
+        if len(p) == 0:
+            continue
+        if name not in transforms:
+            raise FusionError(f"{name}: no extrinsics for this camera")
+        T = check_transform(transforms[name], str(name))
+        items.append((name, np.ascontiguousarray(p), np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3])))
+    if not items:
+        return np.zeros((0, 3), np.float32), {}
+    return _voxelise(items, voxel_m)
+
+
+# -- config and the per-frame call ---------------------------------------------------------------
+
+@dataclass(frozen=True)
+class FusionConfig:
+    # A 1.5 cm voxel grid first. The thesis merged all points, but 50-70k of them (a tall
+    # subject, four cameras) make the k-NN filter 3-5x slower; 1.5 cm is below the 2 cm surface
+    # tolerance and a third of the tracker's 5 cm cylinder radius (0.01: ~1.6x the points and
+    # the time, the same scores).
+    voxel_size_m: float = 0.015  # 0 = no voxel grid
+    voxel_first: bool = True  # voxel grid before the outlier filter (cheaper) or after
+    outlier_filter: bool = True
+    outlier_k: int = 4  # pcdenoise NumNeighbors
+    outlier_std_ratio: float = 1.0  # pcdenoise Threshold
+    knn_cell_m: float = 0.0  # k-NN grid cell; 0 = auto (2.5 voxels, or 1.5 cm without a voxel grid)
+    knn_max_search_m: float = 0.1
+
+    @property
+    def knn_cell(self) -> float:
+        if self.knn_cell_m > 0:
+            return self.knn_cell_m
+        return 2.5 * self.voxel_size_m if self.voxel_size_m > 0 and self.voxel_first else 0.015
+
+    @staticmethod
+    def from_dict(d: Mapping[str, Any] | None, key: str = "fusion") -> "FusionConfig":
+        if d is not None and not isinstance(d, Mapping):
+            raise FusionError(f"{key}: expected a mapping, got {d!r}")
+        d = dict(d or {})
+        names = {f for f in FusionConfig.__dataclass_fields__}
+        for k in d:
+            if k not in names:
+                raise FusionError(f"{key}.{k}: unknown key; expected one of {', '.join(sorted(names))}")
+        b = FusionConfig()
+        vals: dict[str, Any] = {}
+        for name in names:
+            v = d.get(name, getattr(b, name))
+            default = getattr(b, name)
+            if isinstance(default, bool):
+                if not isinstance(v, bool):
+                    raise FusionError(f"{key}.{name}: expected true or false, got {v!r}")
+            elif isinstance(default, int):
+                if (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)
+                        or float(v) != int(v) or v < 1):
+                    raise FusionError(f"{key}.{name}: expected an integer >= 1, got {v!r}")
+                v = int(v)
+            else:
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                    raise FusionError(f"{key}.{name}: expected a finite number >= 0, got {v!r}")
+                v = float(v)
+            vals[name] = v
+        for name in ("knn_max_search_m",):
+            if vals[name] <= 0:
+                raise FusionError(f"{key}.{name}: expected a number > 0, got {vals[name]!r}")
+        return FusionConfig(**vals)
+
+
+@dataclass
+class FusedCloud:
+    points: np.ndarray  # (N, 3) float32, workcell frame
+    n_merged: int  # points before the filters
+    per_camera: dict = field(default_factory=dict)  # camera -> points contributed (before filters)
+
+
+class CloudFusion:
+    """Merge, filter and (optionally) voxelise the person clouds of one synced set."""
+
+    def __init__(self, transforms: Mapping[str, np.ndarray], config: FusionConfig = FusionConfig()):
+        if not isinstance(transforms, Mapping) or not transforms:
+            raise FusionError("transforms must be a non-empty mapping camera -> 4x4")
+        if len(transforms) > MAX_CAMERAS:
+            raise FusionError(f"at most {MAX_CAMERAS} cameras, got {len(transforms)}")
+        self.transforms = {k: check_transform(T, str(k)) for k, T in transforms.items()}
+        self.config = config
+
+    def fuse(self, clouds: Mapping[str, Any]) -> FusedCloud:
+        for name in clouds:
+            if name not in self.transforms:
+                raise FusionError(f"{name}: not a configured camera ({', '.join(self.transforms)})")
+        c = self.config
+        if c.voxel_size_m > 0 and c.voxel_first:
+            if len(clouds) > MAX_CAMERAS:
+                raise FusionError(f"at most {MAX_CAMERAS} cameras can be merged, got {len(clouds)}")
+            pts, counts = merge_voxel(clouds, self.transforms, c.voxel_size_m)
+        else:
+            pts, counts = merge_clouds(clouds, self.transforms, return_counts=True)
+        n = sum(counts.values())
+        if c.outlier_filter:
+            pts, _ = statistical_outlier_filter(pts, c.outlier_k, c.outlier_std_ratio, c.knn_cell,
+                                                c.knn_max_search_m)
+        if c.voxel_size_m > 0 and not c.voxel_first:
+            pts = voxel_grid(pts, c.voxel_size_m)
+        return FusedCloud(np.ascontiguousarray(pts, dtype=np.float32), n, counts)

@@ -1,0 +1,179 @@
+"""The offline pipeline: sync -> segment -> fuse -> track, fed message by message.
+
+The same composition the node graph runs, without ROS: a bag (or the in-memory renderer)
+yields :class:`Event` s in receive order; per camera, depth and colour are paired by the
+ApproximateTime policy (thesis 3.1, within a Kinect) and segmented (thesis 3.2.1-3.2.2); the
+person clouds of all cameras are assembled into sets that tolerate a missing camera, fused in
+the workcell frame (3.2.3) and handed to the tracker (3.3).
+"""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterable, Iterator
+
+import numpy as np
+
+from .camera import Intrinsics
+from .config import CameraConfig
+from .detection.segmenter import PersonSegmenter, SegmentationResult
+from .fusion import CloudFusion, FusionConfig
+from .set_assembler import SetAssembler
+from .sync import ApproximateTimeSynchronizer
+
+DEPTH, COLOUR, INFO, POINTS = "depth", "colour", "info", "points"
+
+
+@dataclass(frozen=True)
+class Event:
+    recv_ns: int
+    camera: str
+    stream: str  # depth | colour | info | points
+    stamp_ns: int
+    payload: Any
+
+
+@dataclass
+class FusedSet:
+    stamp_ns: int
+    points: np.ndarray  # (N, 3) float32, workcell frame
+    cameras: tuple[str, ...]
+    per_camera: dict[str, SegmentationResult] = field(default_factory=dict)
+    singles: dict[str, np.ndarray] = field(default_factory=dict)  # each camera's cloud fused alone
+    member_stamps: dict[str, int] = field(default_factory=dict)  # camera -> its depth stamp
+
+
+@dataclass
+class StageTimes:
+    seconds: dict[str, float] = field(default_factory=lambda: defaultdict(float))
+    counts: dict[str, int] = field(default_factory=lambda: defaultdict(int))
+
+    def add(self, stage: str, dt: float) -> None:
+        self.seconds[stage] += dt
+        self.counts[stage] += 1
+
+    def ms(self) -> dict[str, float]:
+        return {k: round(1000.0 * v / max(self.counts[k], 1), 2) for k, v in sorted(self.seconds.items())}
+
+
+class _Camera:
+    """One Kinect: camera_info, the depth/colour synchroniser and its segmenter."""
+
+    def __init__(self, cfg: CameraConfig, detection: dict | None, queue_size: int, max_interval_ns: int):
+        self.cfg = cfg
+        self.detection = detection
+        self.intrinsics: Intrinsics | None = None
+        self.segmenter: PersonSegmenter | None = None
+        self.colour_mode = cfg.segmentation == "colour"
+        self.sync = ApproximateTimeSynchronizer(2, queue_size, max_interval_ns=max_interval_ns) if self.colour_mode else None
+
+    def set_info(self, intr: Intrinsics) -> None:
+        if self.intrinsics != intr:
+            self.intrinsics = intr
+            self.segmenter = PersonSegmenter(self.detection, intr, self.cfg.segmentation,
+                                             T_world_cam=self.cfg.T_world_cam, camera=self.cfg.name)
+
+
+class DetectionPipeline:
+    """Events in, fused person clouds out (``on_set`` is called for each fused set)."""
+
+    def __init__(self, cameras: list[CameraConfig], *, fps: float = 5.0, detection: dict | None = None,
+                 fusion: FusionConfig = FusionConfig(), use: Iterable[str] | None = None,
+                 keep_segmentation: bool = False, singles: bool = False):
+        use = set(c.name for c in cameras) if use is None else set(use)
+        self.cameras = {c.name: _Camera(c, detection, 5, int(0.5e9 / fps)) for c in cameras if c.name in use}
+        if not self.cameras:
+            raise ValueError(f"no cameras selected from {[c.name for c in cameras]}")
+        self.fusion = CloudFusion({n: c.cfg.T_world_cam for n, c in self.cameras.items()}, fusion)
+        period = int(1e9 / fps)
+        self.assembler = SetAssembler(list(self.cameras), slop_ns=period // 2, timeout_ns=period)
+        self.keep_segmentation = keep_segmentation
+        self.singles = singles  # also fuse each camera on its own (thesis Fig. 4.22-4.24)
+        self.times = StageTimes()
+        self.dropped = defaultdict(int)
+
+    def feed(self, ev: Event) -> list[FusedSet]:
+        cam = self.cameras.get(ev.camera)
+        if cam is None:
+            return []
+        if ev.stream == INFO:
+            cam.set_info(ev.payload)
+            return []
+        if cam.segmenter is None:
+            self.dropped["no_camera_info"] += 1
+            return []
+        pairs: list[tuple[int, np.ndarray, np.ndarray | None]] = []
+        if cam.colour_mode:
+            if ev.stream == DEPTH:
+                sets = cam.sync.add(0, ev.stamp_ns, (ev.stamp_ns, ev.payload))
+            elif ev.stream == COLOUR:
+                sets = cam.sync.add(1, ev.stamp_ns, ev.payload)
+            else:
+                return []
+            pairs = [(d[0], d[1], c) for d, c in sets]
+        elif ev.stream == DEPTH:
+            pairs = [(ev.stamp_ns, ev.payload, None)]
+        out: list[FusedSet] = []
+        for stamp, depth, colour in pairs:
+            t0 = time.perf_counter()
+            seg = cam.segmenter.segment(depth, colour)
+            self.times.add("segment", time.perf_counter() - t0)
+            for s in self.assembler.add(ev.camera, stamp, seg):
+                out.append(self._fuse(s))
+        return out
+
+    def flush(self) -> list[FusedSet]:
+        return [self._fuse(s) for s in self.assembler.flush()]
+
+    def _fuse(self, s) -> FusedSet:
+        msgs = s.messages()
+        t0 = time.perf_counter()
+        fused = self.fusion.fuse({k: m.points_cam for k, m in msgs.items()})
+        self.times.add("fuse", time.perf_counter() - t0)
+        singles = {k: self.fusion.fuse({k: m.points_cam}).points for k, m in msgs.items()} if self.singles else {}
+        return FusedSet(s.stamp_ns, fused.points, tuple(sorted(msgs)), msgs if self.keep_segmentation else {},
+                        singles, {k: st for k, (st, _) in s.members.items()})
+
+
+def events_from_frames(frames: Iterable, *, points: bool = False) -> Iterator[Event]:
+    """Events of rendered :class:`~.synth.workcell.WorkcellFrame` s in receive order (camera_info
+    with each depth image, as the bridge publishes it). At 30 Hz one frame's messages can arrive
+    after the next frame's first ones, so events wait in a heap until no later frame can precede
+    them."""
+    import heapq
+
+    heap: list[tuple[int, int, int, Event]] = []
+    seq = 0
+    for f in frames:
+        evs = []
+        for c in f.cameras:
+            if c.depth_time is not None:
+                evs.append(Event(c.depth_time.recv_ns, c.camera, INFO, c.depth_time.stamp_ns, c.intrinsics))
+                evs.append(Event(c.depth_time.recv_ns, c.camera, DEPTH, c.depth_time.stamp_ns, c.depth))
+            if c.color_time is not None:
+                evs.append(Event(c.color_time.recv_ns, c.camera, COLOUR, c.color_time.stamp_ns, c.color))
+        for e in evs:
+            heapq.heappush(heap, (e.recv_ns, e.stream != INFO, seq, e))
+            seq += 1
+        # messages of later frames are captured later than this frame's earliest capture
+        horizon = min((e.stamp_ns for e in evs), default=None)
+        while heap and horizon is not None and heap[0][0] <= horizon:
+            yield heapq.heappop(heap)[3]
+    while heap:
+        yield heapq.heappop(heap)[3]
+
+
+def events_from_bag(path) -> Iterator[Event]:
+    """Events of a rosbag2 directory written by ``fivesix synth`` or recorded from the drivers."""
+    from .bag.reader import open_bag
+
+    with open_bag(path) as r:
+        for rec in r.messages():
+            parts = rec.topic.strip("/").split("/")
+            if len(parts) != 3 or parts[1] != "sd":
+                continue
+            stream = {"image_depth_rect": DEPTH, "image_color_rect": COLOUR, "camera_info": INFO}.get(parts[2])
+            if stream is not None:
+                yield Event(rec.log_ns, parts[0], stream, rec.stamp_ns, rec.payload)

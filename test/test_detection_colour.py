@@ -1,0 +1,124 @@
+"""Colour seeds (thesis 3.2.1.1.1-2): HSV thresholds, the morphology steps, blob selection."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from fivesix_tracking.camera import Intrinsics
+from fivesix_tracking.detection.colour import (SeedGate, clean, close, colour_seeds, coloured_row_span, hsv_masks,
+                                               keep_components)
+from fivesix_tracking.detection.config import ColourConfig, DetectionError, HSVRange
+from fivesix_tracking.detection.points import _rays
+
+BLUE = (200, 120, 50)  # bgr: the gown's hue (~105)
+PINK = (160, 115, 235)  # the gloves' (~165)
+GREEN = (80, 140, 50)  # the drape's (~70)
+GREY = (150, 150, 150)
+
+
+def test_hsv_kernel_matches_opencv_exactly():
+    r = np.random.default_rng(3)
+    img = r.integers(0, 256, (60, 70, 3), dtype=np.uint8)
+    img[:5] = 0  # a black strip
+    ranges = [HSVRange((93, 126), (60, 255), (40, 255)), HSVRange((170, 10), (30, 255), (20, 255)),
+              HSVRange((0, 179), (0, 255), (0, 255))]
+    masks, rows = hsv_masks(img, ranges)
+    hsv = cv2.cvtColor(img, cv2.COLOR_BGR2HSV)
+    for m, rg in zip(masks, ranges):
+        lo, hi = rg.h
+        if lo <= hi:
+            ref = cv2.inRange(hsv, (lo, rg.s[0], rg.v[0]), (hi, rg.s[1], rg.v[1]))
+        else:  # wraps through red
+            ref = cv2.inRange(hsv, (lo, rg.s[0], rg.v[0]), (179, rg.s[1], rg.v[1])) | \
+                cv2.inRange(hsv, (0, rg.s[0], rg.v[0]), (hi, rg.s[1], rg.v[1]))
+        ref[(img == 0).all(axis=2)] = 0  # black is no colour at all
+        np.testing.assert_array_equal(m, ref)
+    assert not rows[:5].any() and rows[5:].all()
+    assert coloured_row_span(rows) == (5, 60)
+    assert coloured_row_span(np.zeros(4, bool)) == (0, 0)
+
+
+def test_thesis_morphology_steps():
+    m = np.zeros((60, 80), np.uint8)
+    m[5:8, 5:8] = 255  # 9 px: dropped by "remove < 10"
+    m[20:40, 10:30] = 255  # 400 px body ...
+    m[20:40, 31:40] = 255  # ... and its other half across a 1 px gap: the closing joins them
+    m[50:56, 60:66] = 255  # 36 px: survives "< 10", dropped by "< 50"
+    m[2:12, 60:72] = 255  # 120 px: second largest
+    assert keep_components(m, 10)[5:8, 5:8].sum() == 0
+    one = clean(m, 10, 5, 50, 1)
+    assert one[20:40, 10:30].all() and one[22:38, 30].all()  # joined (not at the corners), the largest
+    assert not one[2:12, 60:72].any() and not one[50:56].any() and not one[5:8, 5:8].any()
+    two = clean(m, 10, 5, 50, 2)
+    assert two[2:12, 60:72].all() and not two[50:56].any()
+    assert not clean(m, 10, 5, 50, 0).any()
+    # closing fills a hole and never erodes at the image border
+    h = np.zeros((20, 20), np.uint8)
+    h[0:10, 0:10] = 255
+    h[4, 4] = 0
+    c = close(h, 5)
+    assert c[0:10, 0:10].all() and c.sum() == h.sum() + 255
+
+
+def _scene():
+    H, W = 80, 100
+    img = np.zeros((H, W, 3), np.uint8)
+    img[6:74] = GREY  # rows 0-5 and 74-79: the uncovered strips
+    img[40:74, 50:100] = GREEN  # the table
+    img[15:60, 20:45] = BLUE  # the gown
+    img[50:58, 45:52] = PINK  # a glove
+    img[30:38, 6:14] = PINK  # another
+    img[10:14, 80:83] = PINK  # a 12 px speck: not one of "the two largest" after "< 50"
+    img[60:70, 5:15] = BLUE  # 100 px of blue elsewhere (the cupboard): smaller, not kept
+    return img
+
+
+def test_colour_seeds_on_a_constructed_image():
+    img = _scene()
+    s = colour_seeds(img, ColourConfig())
+    assert s.coloured_rows == (6, 74) and s.has_colour
+    assert s.gown[15:60, 20:45].all() and not s.gown[60:70, 5:15].any()
+    assert s.gloves[50:58, 45:52].all() and s.gloves[30:38, 6:14].all() and not s.gloves[10:14, 80:83].any()
+    assert (s.seed > 0).sum() == (s.gown > 0).sum() + (s.gloves > 0).sum()
+    assert s.table[45:74, 55:100].all() and not s.table[:40].any()
+    black = colour_seeds(np.zeros_like(img))
+    assert not black.has_colour and not black.seed.any()
+    with pytest.raises(DetectionError, match="uint8"):
+        colour_seeds(img.astype(np.float32))
+    with pytest.raises(DetectionError, match=r"\(H, W, 3\)"):
+        colour_seeds(img[..., 0])
+
+
+def test_depth_split_and_zone_gate():
+    # the gown (near) overlaps the cupboard (far) in the image: one colour blob, two surfaces;
+    # the cupboard's part is bigger
+    H, W = 60, 80
+    intr = Intrinsics(60.0, 60.0, W / 2, H / 2, W, H)
+    img = np.zeros((H, W, 3), np.uint8)
+    img[:] = GREY
+    img[10:50, 10:40] = BLUE
+    img[5:55, 40:75] = BLUE
+    depth = np.full((H, W), 3000, np.uint16)
+    depth[10:50, 10:40] = 1400
+    depth[5:55, 40:75] = 2900
+    cfg = ColourConfig()
+    plain = colour_seeds(img, cfg)  # the thesis: one blob, gown and cupboard together
+    assert plain.gown[10:50, 10:75].all()
+    split = colour_seeds(img, cfg, depth, _rays(intr))  # split by depth: the largest is the cupboard
+    assert split.gown[5:55, 40:75].all() and not split.gown[10:50, 10:40].any()
+    # the zone gate (camera = workcell frame here) keeps only blobs whose centroid is nearer
+    # than 2 m: the gown
+    gate = SeedGate(np.eye(4), ((-5, 5), (-5, 5), (0, 2.0)))
+    gated = colour_seeds(img, cfg, depth, _rays(intr), gate)
+    assert gated.gown[10:50, 10:40].all() and not gated.gown[:, 41:].any()
+    # a gown piece cut off by an arm in front of it (same depth, within gown_join_m) is kept
+    intr = Intrinsics(150.0, 150.0, W / 2, H / 2, W, H)
+    depth2 = depth.copy()
+    depth2[5:55, 40:75] = 1450
+    depth2[10:50, 38:42] = 900  # the arm, a depth edge between the two pieces
+    img2 = img.copy()
+    img2[10:50, 38:42] = GREY
+    joined = colour_seeds(img2, cfg, depth2, _rays(intr))
+    assert joined.gown[10:50, 10:37].all() and joined.gown[5:55, 43:75].all()

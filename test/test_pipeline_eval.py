@@ -1,0 +1,84 @@
+"""The offline pipeline (sync -> segment -> fuse -> track) and `fivesix eval` on short sequences."""
+
+import json
+
+import numpy as np
+import pytest
+
+from fivesix_tracking.cli import main
+from fivesix_tracking.evaluation import FusedCache, detect_bag, detect_sequence, score, track_sequence
+from fivesix_tracking.pipeline import COLOUR, DEPTH, INFO, events_from_frames
+from fivesix_tracking.synth.dataset import sequence
+from fivesix_tracking.synth.workcell import Workcell
+
+
+@pytest.fixture(scope="module")
+def data():
+    return detect_sequence(sequence(2, 1, n_frames=12), singles=True)
+
+
+def test_events_come_in_receive_order_with_info_before_depth():
+    frames = list(Workcell(sequence(1, 1, n_frames=3)).frames())
+    evs = list(events_from_frames(frames))
+    assert [e.recv_ns for e in evs] == sorted(e.recv_ns for e in evs)
+    for i, e in enumerate(evs):
+        if e.stream == DEPTH:
+            assert any(p.stream == INFO and p.camera == e.camera for p in evs[:i])
+    assert {e.stream for e in evs} == {DEPTH, COLOUR, INFO}
+
+
+def test_every_frame_gives_a_fused_set_in_the_workcell_frame(data):
+    assert len(data.clouds) >= len(data.gt_t) - 1
+    sizes = [len(c) for c in data.clouds]
+    assert min(sizes) > 3000
+    chest = data.gt_joints[0, 0]
+    c = data.clouds[len(data.clouds) // 2]
+    assert np.linalg.norm(np.median(c, axis=0)[:2] - chest[:2]) < 0.3  # the person, not the room
+    assert all(len(s) >= 1 for s in data.cameras_in_set)
+    assert set(data.singles) == {"kinect2_1", "kinect2_2", "kinect2_3", "kinect2_4"}
+
+
+def test_seed_tracker_follows_the_start_of_a_sequence(data):
+    out = track_sequence(data, "seed")
+    r = score([data], [out])
+    assert r["frames"] > 0 and r["accuracy_10cm"] is not None
+    assert r["accuracy_10cm"] > 0.5  # the first seconds of action 1 hold the start pose
+    single = data.single_camera("kinect2_3")
+    assert len(single.clouds) > 0 and all(len(c) < len(m) for c, m in zip(single.clouds, data.clouds))
+
+
+def test_cache_round_trip(tmp_path, data):
+    cache = FusedCache(tmp_path)
+    seq = sequence(2, 1, n_frames=12)
+    key = cache.key(seq, None, None, singles=True)
+    assert cache.load(key) is None
+    cache.save(key, data)
+    back = cache.load(key)
+    assert len(back.clouds) == len(data.clouds)
+    np.testing.assert_array_equal(back.clouds[3], data.clouds[3])
+    np.testing.assert_array_equal(back.singles["kinect2_2"][2], data.singles["kinect2_2"][2])
+    assert back.body.start_t == data.body.start_t
+
+
+def test_eval_from_a_bag_matches_the_json_contract(tmp_path, capsys):
+    out = tmp_path / "s1_a2"
+    assert main(["synth", "--subject", "1", "--action", "2", "--frames", "8", "--no-points", "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert main(["eval", str(out), "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    for key in ("frames", "accuracy_10cm", "mean_error_mm", "miss_rate", "false_rate", "per_joint",
+                "ms_per_frame", "curve"):
+        assert key in r
+    assert r["frames"] == 3  # 8 frames at 5 Hz, scored from 1 s on
+    d = detect_bag(out)
+    # ApproximateTime emits a set only once a later message proves it optimal, so the last
+    # frame of a bag stays in the synchroniser; a dropped colour image can cost another
+    assert len(d.clouds) >= len(d.gt_t) - 2
+
+
+def test_eval_rejects_bad_requests(tmp_path, capsys):
+    assert main(["eval"]) == 2
+    assert "--dataset" in capsys.readouterr().err
+    assert main(["eval", "--dataset", "5six", "--particles", "0", "--frames", "2", "--subjects", "1",
+                 "--actions", "1", "--cache", ""]) == 2
+    assert "particles" in capsys.readouterr().err
