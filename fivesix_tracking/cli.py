@@ -10,6 +10,8 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
+
 
 def _parse_ids(text: str, valid: tuple[int, ...], what: str) -> list[int]:
     """'1-3,5' -> [1, 2, 3, 5], each checked against ``valid``."""
@@ -95,9 +97,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
         shutil.rmtree(out)
     seq = sequence(1, 5, fps=5.0, n_frames=args.frames)
+    # action 5 (forearms stacked) is the thesis's hardest; the first seconds hold the start pose
     print(f"fivesix demo: rendering subject 1, action 5 (forearms stacked), {seq.n_frames} frames at 5 Hz, "
           f"four Kinect v2 -> {out}")
-    s = write_sequence(Workcell(seq), out, points=True, progress=_progress(seq.name))
+    s = write_sequence(Workcell(seq), out, points=False, progress=_progress(seq.name))
     print(f"wrote {s['frames']} frames, {s['bag_bytes'] / 1e6:.1f} MB, render {s['render_ms_per_frame']:.0f} ms "
           "per four-camera frame")
     for t, (typ, n) in sorted(topics(out / "bag").items()):
@@ -108,7 +111,25 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
         p = write_preview(out / "bag", out / "preview.png", frame=seq.n_frames // 2)
         print(f"preview (depth | colour | labels of each camera): {p}")
-    print("Not yet: detection, tracking and the node graph (issues 3-5).")
+    # the offline pipeline on the bag just written: sync, segmentation, fusion, seed tracker
+    from .evaluation import detect_bag, score, track_sequence
+
+    data = detect_bag(out)
+    res = track_sequence(data, "seed")
+    r = score([data], [res])
+    print(f"detection + seed tracker on {out / 'bag'}: {len(data.clouds)} fused clouds "
+          f"(median {int(np.median([len(c) for c in data.clouds]))} points), "
+          f"segment {data.stage_ms.get('segment', 0):.1f} ms/camera, fuse {data.stage_ms.get('fuse', 0):.1f} ms, "
+          f"track {res.ms_per_frame:.1f} ms per frame")
+    print(f"elbows and wrists from 1 s on ({r['frames']} frames): accuracy@10cm {_fmt(r['accuracy_10cm'], '.3f')}, "
+          f"mean error {_fmt(r['mean_error_mm'], '.0f')} mm, missed {_fmt(r['miss_rate'], '.3f')}")
+    if args.preview:
+        from .plots import write_eval_plots
+
+        r["profile"] = "seed"
+        paths = write_eval_plots(r, [data], [res], out / "eval")
+        print(f"figures: {', '.join(paths)}")
+    print("Not yet: the live node graph in the demo (issue 5), the default tracker (issue 6).")
     return 0
 
 
@@ -286,7 +307,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     d = sub.add_parser("demo", help="render a short sequence and show what was written")
     d.add_argument("--out", default="out/demo")
-    d.add_argument("--frames", type=int, default=10)
+    d.add_argument("--frames", type=int, default=25)
     d.add_argument("--no-preview", dest="preview", action="store_false")
     d.set_defaults(func=cmd_demo)
 
