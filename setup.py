@@ -29,6 +29,9 @@ setup(
             "fivesix = fivesix_tracking.cli:main",
             "player_node = fivesix_tracking.nodes.player_node:main",
             "synthetic_workcell_node = fivesix_tracking.nodes.synthetic_workcell_node:main",
+            "segmenter_node = fivesix_tracking.nodes.segmenter_node:main",
+            "fusion_node = fivesix_tracking.nodes.fusion_node:main",
+            "tracker_node = fivesix_tracking.nodes.tracker_node:main",
         ],
     },
 )

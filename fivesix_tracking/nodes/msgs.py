@@ -20,7 +20,14 @@ Conversions (DESIGN, "Frames and units" and "Node graph and topics"):
 * ``sensor_msgs/PointCloud2`` <-> xyz float32, (N, 3) unorganised or (H, W, 3) organised, in the
   layouts of :mod:`fivesix_tracking.pointcloud`;
 * ground truth: (9, 3) joints <-> ``geometry_msgs/PoseArray``, (9,) observed flags <->
-  ``sensor_msgs/JointState``.
+  ``sensor_msgs/JointState``; the tracker's joints use the same PoseArray (NaN = missing);
+* ``visualization_msgs/Marker``: cylinders (DESIGN: scale.x = scale.y = diameter, scale.z =
+  length, pose at the midpoint, z along the bone), spheres, boxes, DELETE markers;
+* ``std_msgs/String`` holding one JSON object (``/fivesix/status``);
+* ``diagnostic_msgs/DiagnosticArray`` from plain dicts of values;
+* ``moveit_msgs/CollisionObject`` (only when ``moveit_msgs`` imports:
+  :func:`moveit_available`) with ``shape_msgs/SolidPrimitive`` cylinders [height, radius] and
+  boxes [x, y, z].
 
 Speed (shared/ROS_NOTES.md): message ``data`` is always assigned ``bytes`` (``arr.tobytes()``),
 never an ndarray (element-by-element, about 100x slower); decoding returns read-only zero-copy
@@ -33,9 +40,12 @@ from typing import Iterable, Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Pose, PoseArray
 from sensor_msgs.msg import CameraInfo, Image, JointState, PointCloud2, PointField
-from std_msgs.msg import Header
+from shape_msgs.msg import SolidPrimitive
+from std_msgs.msg import Header, String
+from visualization_msgs.msg import Marker, MarkerArray
 
 from ..camera import Intrinsics
 from ..joints import JOINT_NAMES
@@ -424,3 +434,288 @@ def joint_state_to_observed(
     if missing:
         raise MessageError(f"{topic}: no joint {missing[0]!r} in {list(msg.name)}")
     return np.array([by_name[n] > 0.5 for n in names], dtype=bool)
+
+
+# -------------------------------------------------------------------------------- markers
+#: RGBA colours of the tracker's markers.
+RGBA_CURRENT = (0.1, 0.8, 0.2, 0.6)
+RGBA_PREDICTED = (1.0, 0.55, 0.0, 0.3)
+RGBA_JOINT = (0.9, 0.9, 0.1, 0.9)
+RGBA_BODY = (0.2, 0.4, 0.9, 0.4)
+
+
+def axis_quaternion(axis: Sequence[float]) -> tuple[float, float, float, float]:
+    """Quaternion (x, y, z, w) of the shortest rotation taking +Z onto ``axis`` (any length > 0;
+    a zero or non-finite axis gives the identity)."""
+    a = np.asarray(axis, dtype=np.float64).reshape(3)
+    n = float(np.linalg.norm(a))
+    if not np.isfinite(n) or n < 1e-12:
+        return (0.0, 0.0, 0.0, 1.0)
+    ax, ay, az = a / n
+    if az < -1.0 + 1e-12:  # opposite to +Z: half a turn about X
+        return (1.0, 0.0, 0.0, 0.0)
+    q = np.array([-ay, ax, 0.0, 1.0 + az])  # (z x a, 1 + z.a), normalised
+    q /= np.linalg.norm(q)
+    return tuple(float(x) for x in q)  # type: ignore[return-value]
+
+
+def matrix_quaternion(rotation: np.ndarray) -> tuple[float, float, float, float]:
+    """Quaternion (x, y, z, w) of a 3x3 rotation matrix."""
+    from ..transforms import matrix_to_quat
+
+    return tuple(float(x) for x in matrix_to_quat(np.asarray(rotation, dtype=np.float64)))  # type: ignore[return-value]
+
+
+def _marker(kind: int, marker_id: int, ns: str, stamp_ns: int, frame_id: str, topic: str,
+            rgba: Sequence[float]) -> Marker:
+    m = Marker()
+    m.header = make_header(stamp_ns, frame_id, topic)
+    m.ns = ns
+    m.id = int(marker_id)
+    m.type = kind
+    m.action = Marker.ADD
+    m.color.r, m.color.g, m.color.b, m.color.a = (float(x) for x in rgba)
+    return m
+
+
+def delete_marker(marker_id: int, ns: str, stamp_ns: int, frame_id: str, topic: str = "?") -> Marker:
+    """A ``Marker.DELETE`` for ``(ns, marker_id)``."""
+    m = Marker()
+    m.header = make_header(stamp_ns, frame_id, topic)
+    m.ns = ns
+    m.id = int(marker_id)
+    m.action = Marker.DELETE
+    return m
+
+
+def cylinder_marker(a: Sequence[float], b: Sequence[float], radius: float, *, marker_id: int, ns: str,
+                    stamp_ns: int, frame_id: str, topic: str = "?",
+                    rgba: Sequence[float] = RGBA_CURRENT) -> Marker:
+    """A ``Marker.CYLINDER`` from cap centre ``a`` to ``b`` (DESIGN): pose at the midpoint, its z
+    along ``b - a``, scale.x = scale.y = 2 * radius, scale.z = |b - a|. Caps that are not finite
+    (a missing joint), a zero length or a radius <= 0 give a DELETE of the same id instead."""
+    pa = np.asarray(a, dtype=np.float64).reshape(3)
+    pb = np.asarray(b, dtype=np.float64).reshape(3)
+    length = float(np.linalg.norm(pb - pa))
+    if not (np.all(np.isfinite(pa)) and np.all(np.isfinite(pb)) and length > 0 and radius > 0
+            and np.isfinite(radius)):
+        return delete_marker(marker_id, ns, stamp_ns, frame_id, topic)
+    m = _marker(Marker.CYLINDER, marker_id, ns, stamp_ns, frame_id, topic, rgba)
+    c = 0.5 * (pa + pb)
+    m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(x) for x in c)
+    q = axis_quaternion(pb - pa)
+    m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w = q
+    m.scale.x = m.scale.y = 2.0 * float(radius)
+    m.scale.z = length
+    return m
+
+
+def sphere_marker(centre: Sequence[float], radius: float, *, marker_id: int, ns: str, stamp_ns: int,
+                  frame_id: str, topic: str = "?", rgba: Sequence[float] = RGBA_JOINT) -> Marker:
+    """A ``Marker.SPHERE`` of ``radius`` at ``centre``; a non-finite centre gives a DELETE."""
+    p = np.asarray(centre, dtype=np.float64).reshape(3)
+    if not (np.all(np.isfinite(p)) and radius > 0):
+        return delete_marker(marker_id, ns, stamp_ns, frame_id, topic)
+    m = _marker(Marker.SPHERE, marker_id, ns, stamp_ns, frame_id, topic, rgba)
+    m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(x) for x in p)
+    m.pose.orientation.w = 1.0
+    m.scale.x = m.scale.y = m.scale.z = 2.0 * float(radius)
+    return m
+
+
+def box_marker(centre: Sequence[float], axes: np.ndarray, half_extents: Sequence[float], *, marker_id: int,
+               ns: str, stamp_ns: int, frame_id: str, topic: str = "?",
+               rgba: Sequence[float] = RGBA_BODY) -> Marker:
+    """A ``Marker.CUBE``: ``axes`` (3, 3) rows are the box's x, y, z unit axes in ``frame_id``,
+    scale = 2 * half_extents."""
+    p = np.asarray(centre, dtype=np.float64).reshape(3)
+    m = _marker(Marker.CUBE, marker_id, ns, stamp_ns, frame_id, topic, rgba)
+    m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(x) for x in p)
+    q = matrix_quaternion(np.asarray(axes, dtype=np.float64).T)
+    m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w = q
+    m.scale.x, m.scale.y, m.scale.z = (2.0 * float(h) for h in half_extents)
+    return m
+
+
+def marker_array(markers: Iterable[Marker]) -> MarkerArray:
+    """A ``visualization_msgs/MarkerArray`` of ``markers``."""
+    out = MarkerArray()
+    out.markers = list(markers)
+    return out
+
+
+def marker_cylinder(m: Marker) -> tuple[np.ndarray, np.ndarray, float]:
+    """Cap centres ``a``, ``b`` and radius of a CYLINDER marker (the inverse of
+    :func:`cylinder_marker`).
+
+    Raises:
+        MessageError: not an ADD of a CYLINDER, or scale.x != scale.y.
+    """
+    if m.type != Marker.CYLINDER or m.action != Marker.ADD:
+        raise MessageError(f"marker {m.ns}/{m.id} is not an added CYLINDER")
+    if abs(m.scale.x - m.scale.y) > 1e-9:
+        raise MessageError(f"marker {m.ns}/{m.id}: scale.x {m.scale.x} != scale.y {m.scale.y}")
+    from ..transforms import quat_to_matrix
+
+    o = m.pose.orientation
+    z = quat_to_matrix([o.x, o.y, o.z, o.w])[:, 2]
+    c = np.array([m.pose.position.x, m.pose.position.y, m.pose.position.z])
+    half = 0.5 * m.scale.z * z
+    return c - half, c + half, 0.5 * m.scale.x
+
+
+# -------------------------------------------------------------------------------- status (JSON)
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (np.bool_, bool)):
+        return bool(x)
+    if isinstance(x, (np.integer, int)):
+        return int(x)
+    if isinstance(x, (np.floating, float)):
+        return float(x) if np.isfinite(x) else None
+    return x
+
+
+def json_string(obj: dict) -> String:
+    """``std_msgs/String`` holding ``obj`` as one line of strict JSON (NaN and inf become null,
+    numpy scalars and arrays plain numbers and lists)."""
+    import json
+
+    return String(data=json.dumps(_jsonable(obj), allow_nan=False, separators=(",", ":")))
+
+
+def string_json(msg: String, topic: str = "?") -> dict:
+    """The JSON object of a ``std_msgs/String``.
+
+    Raises:
+        MessageError: not JSON, or not an object.
+    """
+    import json
+
+    try:
+        obj = json.loads(msg.data)
+    except ValueError as exc:
+        raise MessageError(f"{topic}: not JSON ({exc})") from None
+    if not isinstance(obj, dict):
+        raise MessageError(f"{topic}: expected a JSON object, got {type(obj).__name__}")
+    return obj
+
+
+# -------------------------------------------------------------------------------- diagnostics
+DIAG_LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN, "error": DiagnosticStatus.ERROR,
+               "stale": DiagnosticStatus.STALE}
+
+
+def diagnostic_status(name: str, level: str, message: str, values: dict, hardware_id: str = "") -> DiagnosticStatus:
+    """One ``DiagnosticStatus``; ``level`` is ok, warn, error or stale; ``values`` become
+    key/value strings (floats with up to 4 significant decimals, bools as true/false)."""
+    st = DiagnosticStatus()
+    st.level = DIAG_LEVELS[level]
+    st.name = name
+    st.message = message
+    st.hardware_id = hardware_id
+    kvs = []
+    for k, v in values.items():
+        if isinstance(v, (bool, np.bool_)):
+            text = "true" if v else "false"
+        elif isinstance(v, (float, np.floating)):
+            text = f"{float(v):.4g}" if np.isfinite(v) else "nan"
+        elif isinstance(v, (list, tuple)):
+            text = ",".join(str(x) for x in v)
+        else:
+            text = str(v)
+        kvs.append(KeyValue(key=str(k), value=text))
+    st.values = kvs
+    return st
+
+
+def diagnostic_array(statuses: Iterable[DiagnosticStatus], stamp_ns: int, topic: str = "/diagnostics") -> DiagnosticArray:
+    """A ``DiagnosticArray`` of ``statuses`` stamped ``stamp_ns``."""
+    arr = DiagnosticArray()
+    arr.header = make_header(stamp_ns, "", topic)
+    arr.status = list(statuses)
+    return arr
+
+
+def diagnostic_values(status: DiagnosticStatus) -> dict[str, str]:
+    """The key/value pairs of a ``DiagnosticStatus``."""
+    return {kv.key: kv.value for kv in status.values}
+
+
+# -------------------------------------------------------------------------------- MoveIt
+_MOVEIT: list = []  # [CollisionObject class or None], resolved once
+
+
+def moveit_available() -> bool:
+    """Whether ``moveit_msgs`` imports (it is not on PyPI: a full ROS 2 install only)."""
+    if not _MOVEIT:
+        try:
+            from moveit_msgs.msg import CollisionObject  # type: ignore[import-not-found]
+        except ImportError:
+            CollisionObject = None  # noqa: N806
+        _MOVEIT.append(CollisionObject)
+    return _MOVEIT[0] is not None
+
+
+def solid_primitive(shape: str, dimensions: Sequence[float]) -> SolidPrimitive:
+    """``shape_msgs/SolidPrimitive``: ``cylinder`` with dimensions [height, radius], ``box`` with
+    [x, y, z] (metres).
+
+    Raises:
+        MessageError: another shape, or the wrong number of dimensions.
+    """
+    kinds = {"cylinder": (SolidPrimitive.CYLINDER, 2), "box": (SolidPrimitive.BOX, 3)}
+    if shape not in kinds:
+        raise MessageError(f"unsupported primitive {shape!r} (cylinder or box)")
+    kind, n = kinds[shape]
+    dims = [float(d) for d in dimensions]
+    if len(dims) != n:
+        raise MessageError(f"a {shape} needs {n} dimensions, got {dims}")
+    p = SolidPrimitive()
+    p.type = kind
+    p.dimensions = dims
+    return p
+
+
+COLLISION_OPERATIONS = ("add", "move", "remove")
+
+
+def collision_object(object_id: str, operation: str, stamp_ns: int, frame_id: str, *,
+                     shape: str | None = None, dimensions: Sequence[float] = (),
+                     position: Sequence[float] = (0.0, 0.0, 0.0),
+                     orientation: Sequence[float] = (0.0, 0.0, 0.0, 1.0), topic: str = "/collision_object"):
+    """A ``moveit_msgs/CollisionObject``: ``add`` one primitive (``shape``, ``dimensions`` as
+    :func:`solid_primitive`) at the object pose (``position``, ``orientation`` x y z w; the
+    primitive sits at the object's origin), ``move`` the object pose, or ``remove`` it.
+
+    Raises:
+        MessageError: moveit_msgs does not import, an unknown operation, or bad dimensions.
+    """
+    if not moveit_available():
+        raise MessageError(f"{topic}: moveit_msgs is not installed")
+    if operation not in COLLISION_OPERATIONS:
+        raise MessageError(f"{topic}: unknown operation {operation!r} ({', '.join(COLLISION_OPERATIONS)})")
+    cls = _MOVEIT[0]
+    obj = cls()
+    obj.header = make_header(stamp_ns, frame_id, topic)
+    obj.id = object_id
+    obj.operation = {"add": cls.ADD, "move": cls.MOVE, "remove": cls.REMOVE}[operation]
+    if operation == "remove":
+        return obj
+    pose = Pose()
+    pose.position.x, pose.position.y, pose.position.z = (float(x) for x in position)
+    pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = (float(x) for x in orientation)
+    obj.pose = pose
+    if operation == "add":
+        if shape is None:
+            raise MessageError(f"{topic}: adding {object_id!r} needs a shape")
+        obj.primitives = [solid_primitive(shape, dimensions)]
+        identity = Pose()
+        identity.orientation.w = 1.0
+        obj.primitive_poses = [identity]
+    return obj

@@ -1,0 +1,329 @@
+"""``fusion``: the cameras' person clouds as one cloud in the workcell frame (thesis 3.2.3).
+
+The node holds no fusion: clouds are assembled into cross-camera sets by
+:class:`~fivesix_tracking.set_assembler.SetAssembler` and fused by
+:class:`~fivesix_tracking.fusion.CloudFusion` with the camera table's extrinsics, as
+:mod:`fivesix_tracking.pipeline` does offline.
+
+==================================  ==============================  ===================  ========
+topic                               type                            stamp                QoS
+==================================  ==============================  ===================  ========
+in  ``/B/person/points`` per camera PointCloud2 xyz, camera frame   -                    reliable
+out ``/fivesix/person/points``      PointCloud2 xyz float32 (N, 3), the set's (mean of   reliable
+                                    frame ``workcell_frame``        its clouds' stamps)
+out ``/fivesix/status``             std_msgs/String, JSON           the set's / the      reliable
+                                                                    latest input's
+out ``/diagnostics``                DiagnosticArray                 the latest input's   reliable
+==================================  ==============================  ===================  ========
+
+Cameras that go silent. A camera with no cloud for ``camera_timeout`` seconds (wall clock; for
+one never heard, from the first cloud of any camera) is *stale*: the sets are assembled from the
+other cameras only, so they do not wait for it (a set still short of a live camera is emitted
+once a cloud arrives more than ``slop + timeout`` after its first stamp,
+:mod:`~fivesix_tracking.set_assembler`).
+Its first cloud after that takes it back. Either change is logged, and reported at once on
+``/fivesix/status``; ``/diagnostics`` has one status per camera (``fusion: <camera>``: state
+``ok`` / ``waiting`` / ``stale``, rate, seconds since its last cloud) and a summary
+(``fusion``). Sets come out in stamp order; a cloud of a frame already published is dropped.
+
+``/fivesix/status`` JSON, per published set::
+
+    {"node": "fusion", "event": "set", "stamp_ns": .., "cameras": [fused cameras],
+     "missing_cameras": [configured, not in this set], "stale_cameras": [..],
+     "points": N, "points_merged": M, "fuse_ms": ..}
+
+and on a change ``{"node": "fusion", "event": "camera_stale" | "camera_back", "camera": ..,
+"stamp_ns": .., "active_cameras": [..], "stale_cameras": [..]}``.
+
+Sets are fused in a worker thread, in stamp order: a set emitted while the previous one is
+still being fused replaces the one waiting (``skipped_busy``), so an overloaded machine skips
+sets instead of queueing stale ones.
+
+Parameters (read-only): ``slop``, ``timeout``, ``camera_timeout`` (s), ``min_cameras``,
+``diagnostics_period``, ``log_throttle`` (s), and every field of
+:class:`~fivesix_tracking.fusion.FusionConfig` under its own name (``voxel_size_m``,
+``outlier_filter``, ...); ``workcell_frame`` and the camera table come from the ``/**`` block.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import time
+from collections import deque
+from functools import partial
+from typing import Any
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.context import Context
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import String
+
+from ..fusion import CloudFusion, FusionConfig, FusionError
+from ..set_assembler import SetAssembler
+from . import msgs
+from .qos import RELIABLE_QOS
+from .runtime import FivesixNode, Param, ParameterError, drop_bad_messages, run_node
+from .segmenter_node import RESTART_NS, LatestWorker, RateWindow, reject_unknown_parameters
+
+NODE_NAME = "fusion"
+NS_PER_S = 1_000_000_000
+OUT_TOPIC = "/fivesix/person/points"
+STATUS_TOPIC = "/fivesix/status"
+CHECK_PERIOD_S = 0.1  # how often camera silence is checked
+
+PARAMS = (
+    Param("workcell_frame", "workcell", "frame of the fused cloud (the camera table's target)",
+          check=bool, expected="a frame name"),
+    Param("slop", 0.1, "clouds whose stamps lie within this of a set's first stamp join it (s)",
+          check=lambda v: 0 < v <= 10, expected="seconds in (0, 10]"),
+    Param("timeout", 0.05, "a set short of a live camera is emitted once a cloud arrives this long "
+          "after slop (s)", check=lambda v: 0 <= v <= 10, expected="seconds in [0, 10]"),
+    Param("camera_timeout", 1.0, "a camera silent this long (wall s) is fused without and reported stale",
+          check=lambda v: v > 0, expected="seconds > 0"),
+    Param("min_cameras", 1, "sets with fewer cameras are dropped", check=lambda v: v >= 1,
+          expected="an integer >= 1"),
+    Param("diagnostics_period", 1.0, "seconds between /diagnostics messages",
+          check=lambda v: v > 0, expected="seconds > 0"),
+    Param("log_throttle", 5.0, "at most one warning per this many seconds per kind",
+          check=lambda v: v >= 0, expected="seconds >= 0"),
+)
+
+FUSION_DESCRIPTIONS = {
+    "voxel_size_m": "voxel-grid edge before/after the outlier filter (m; 0 = no voxel grid)",
+    "voxel_first": "voxel grid before the outlier filter (cheaper) instead of after",
+    "outlier_filter": "statistical outlier filter (Matlab pcdenoise)",
+    "outlier_k": "neighbours of the outlier filter (pcdenoise NumNeighbors)",
+    "outlier_std_ratio": "outlier threshold in standard deviations (pcdenoise Threshold)",
+    "knn_cell_m": "k-NN grid cell (m; 0 = automatic)",
+    "knn_max_search_m": "k-NN search radius (m); fewer neighbours that close mark an outlier",
+}
+
+
+def fusion_params() -> tuple[Param, ...]:
+    """One parameter per :class:`FusionConfig` field, its default the core's."""
+    base = FusionConfig()
+    return tuple(Param(f.name, getattr(base, f.name), FUSION_DESCRIPTIONS.get(f.name, f"FusionConfig.{f.name}"))
+                 for f in dataclasses.fields(FusionConfig))
+
+
+class FusionNode(FivesixNode):
+    """Cross-camera sets, fused (see the module docstring)."""
+
+    NODE_NAME = NODE_NAME
+
+    def __init__(self, *, context: Context | None = None, cli_args: list[str] | None = None,
+                 **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, context=context, cli_args=cli_args, **kwargs)
+        self.p = p = self.declare_params(PARAMS)
+        fparams = self.declare_params(fusion_params())
+        self.cameras = self.declare_camera_table()
+        reject_unknown_parameters(self)
+        if p.min_cameras > len(self.cameras):
+            raise ParameterError(f"parameter 'min_cameras': expected at most the {len(self.cameras)} cameras "
+                                 f"of the table, got {p.min_cameras}")
+        try:
+            config = FusionConfig.from_dict(vars(fparams))
+            self.fusion = CloudFusion({c.name: c.T_world_cam for c in self.cameras}, config)
+        except FusionError as exc:
+            key, _, what = str(exc).partition(": ")
+            raise ParameterError(f"parameter '{key.removeprefix('fusion.')}': {what}" if what else str(exc)) from None
+        self.order = [c.name for c in self.cameras]
+        self.by_name = {c.name: c for c in self.cameras}
+        self.slop_ns = int(p.slop * NS_PER_S)
+        self.timeout_ns = int(p.timeout * NS_PER_S)
+        started = time.monotonic()
+        self.last_seen: dict[str, float | None] = {c: None for c in self.order}
+        self.rates = {c: RateWindow() for c in self.order}
+        self.active: set[str] = set(self.order)
+        self.started = started
+        self.first_cloud_at: float | None = None  # the silence of a camera never heard counts from here
+        self.assembler: SetAssembler | None = None
+        self.last_members_ns: int | None = None  # latest cloud stamp of the last published set
+        self.last_in_ns = 0
+        self.sets = RateWindow()
+        self.fuse_ms: deque[float] = deque(maxlen=100)
+        self.last_set: dict[str, Any] = {}
+        self.dropped_late = 0
+        self.dropped_incomplete = 0
+        self._frame_warned: set[str] = set()
+        self.fuse_errors = 0
+        self.worker = LatestWorker(self._fuse, "fuse", self._fuse_failed)
+        self._rebuild()
+
+        self.pub = self.create_publisher(PointCloud2, OUT_TOPIC, RELIABLE_QOS)
+        self.pub_status = self.create_publisher(String, STATUS_TOPIC, RELIABLE_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE_QOS)
+        self._callbacks = []
+        for cam in self.cameras:
+            topic = f"/{cam.base_name}/person/points"
+            cb = drop_bad_messages(self, topic, partial(self.on_cloud, cam.name, topic), p.log_throttle)
+            self._callbacks.append(cb)
+            self.create_subscription(PointCloud2, topic, cb, RELIABLE_QOS)
+        self.create_timer(CHECK_PERIOD_S, self.check_cameras)
+        self.create_timer(p.diagnostics_period, self.publish_diagnostics)
+        self.get_logger().info(
+            f"fusing {', '.join(self.order)} into {OUT_TOPIC} (frame {p.workcell_frame}; slop {p.slop:g} s, "
+            f"timeout {p.timeout:g} s, camera timeout {p.camera_timeout:g} s)")
+
+    # ------------------------------------------------------------------ sets
+    def _rebuild(self) -> None:
+        """Publish what the current assembler holds, then assemble over the active cameras."""
+        if self.assembler is not None:
+            for s in self.assembler.flush():
+                self._publish_set(s)
+            self._count_drops()
+        cams = [c for c in self.order if c in self.active]
+        self.assembler = (SetAssembler(cams, self.slop_ns, self.timeout_ns, min(self.p.min_cameras, len(cams)))
+                          if cams else None)
+
+    def _count_drops(self) -> None:
+        a = self.assembler
+        if a is not None:
+            self.dropped_late += a.dropped_late
+            self.dropped_incomplete += a.dropped_incomplete
+            a.dropped_late = a.dropped_incomplete = 0
+
+    def on_cloud(self, camera: str, topic: str, msg: PointCloud2) -> None:
+        xyz = msgs.cloud_to_xyz(msg, topic).reshape(-1, 3)
+        stamp = msgs.header_ns(msg)
+        frame = msg.header.frame_id
+        expected = self.by_name[camera].frame_id
+        if frame and frame != expected and camera not in self._frame_warned:
+            self._frame_warned.add(camera)
+            self.get_logger().warning(f"{topic}: frame {frame!r}, expected {expected!r}; fusing it with "
+                                      f"{camera}'s extrinsics anyway")
+        now = time.monotonic()
+        if self.first_cloud_at is None:
+            self.first_cloud_at = now
+        self.last_seen[camera] = now
+        self.rates[camera].add(now)
+        if self.last_members_ns is not None and stamp < self.last_members_ns - RESTART_NS:
+            self.get_logger().info(f"{topic}: stamps went back {(self.last_members_ns - stamp) / 1e9:.1f} s "
+                                   "(the input restarted): sets reset")
+            self.last_members_ns = None
+            self.assembler = None
+            self._rebuild()
+        self.last_in_ns = max(self.last_in_ns, stamp)
+        if camera not in self.active:
+            self.active.add(camera)
+            self.get_logger().info(f"{camera} is back: fused again")
+            self._rebuild()
+            self._publish_change("camera_back", camera)
+        if self.last_members_ns is not None and stamp <= self.last_members_ns + self.slop_ns // 2:
+            self.dropped_late += 1  # its frame is already published
+            return
+        assert self.assembler is not None
+        for s in self.assembler.add(camera, stamp, xyz):
+            self._publish_set(s)
+
+    def _publish_set(self, s: Any) -> None:
+        """Hand an emitted set to the fusion worker (sets go out in stamp order, once)."""
+        members = s.messages()
+        newest = max(st for st, _ in s.members.values())
+        if self.last_members_ns is not None and newest <= self.last_members_ns:
+            self.dropped_late += 1
+            return
+        self.last_members_ns = newest
+        self.worker.submit((s.stamp_ns, members, self.stale()))
+
+    def _fuse(self, job: tuple[int, dict[str, np.ndarray], list[str]]) -> None:
+        """The core call and the outputs (worker thread)."""
+        stamp, members, stale = job
+        t0 = time.perf_counter()
+        fused = self.fusion.fuse(members)
+        self.fuse_ms.append(1000.0 * (time.perf_counter() - t0))
+        self.pub.publish(msgs.xyz_to_cloud(fused.points, stamp, self.p.workcell_frame, OUT_TOPIC))
+        self.sets.add()
+        cams = [c for c in self.order if c in members]
+        self.last_set = {"node": NODE_NAME, "event": "set", "stamp_ns": stamp, "cameras": cams,
+                         "missing_cameras": [c for c in self.order if c not in members],
+                         "stale_cameras": stale, "points": len(fused.points),
+                         "points_merged": int(fused.n_merged), "fuse_ms": round(self.fuse_ms[-1], 2)}
+        self.pub_status.publish(msgs.json_string(self.last_set))
+
+    def _fuse_failed(self, exc: Exception) -> None:
+        self.fuse_errors += 1
+        self.get_logger().error(f"fusion failed on a set ({self.fuse_errors} so far): {type(exc).__name__}: {exc}",
+                                throttle_duration_sec=self.p.log_throttle or None)
+
+    # ------------------------------------------------------------------ camera health
+    def stale(self) -> list[str]:
+        return [c for c in self.order if c not in self.active]
+
+    def state(self, camera: str) -> str:
+        if camera not in self.active:
+            return "stale"
+        return "waiting" if self.last_seen[camera] is None else "ok"
+
+    def check_cameras(self) -> None:
+        now = time.monotonic()
+        if self.first_cloud_at is None:
+            return  # nothing heard yet: every camera is waiting (the rig may still be starting)
+        gone = [c for c in self.order if c in self.active
+                and now - (self.last_seen[c] or self.first_cloud_at) > self.p.camera_timeout]
+        if not gone:
+            return
+        for c in gone:
+            self.active.discard(c)
+        never = [c for c in gone if self.last_seen[c] is None]
+        silent = [c for c in gone if self.last_seen[c] is not None]
+        for cams, what in ((silent, "no person cloud"), (never, "no person cloud yet")):
+            if cams:
+                self.get_logger().warning(f"{', '.join(cams)}: {what} for more than {self.p.camera_timeout:g} s; "
+                                          f"fusing without {'it' if len(cams) == 1 else 'them'}")
+        self._rebuild()
+        for c in gone:
+            self._publish_change("camera_stale", c)
+
+    def _publish_change(self, event: str, camera: str) -> None:
+        self.pub_status.publish(msgs.json_string({
+            "node": NODE_NAME, "event": event, "camera": camera, "stamp_ns": self.last_in_ns,
+            "active_cameras": [c for c in self.order if c in self.active], "stale_cameras": self.stale()}))
+
+    def publish_diagnostics(self) -> None:
+        now = time.monotonic()
+        self._count_drops()
+        statuses = []
+        for c in self.order:
+            state = self.state(c)
+            seen = self.last_seen[c]
+            silent = now - (seen if seen is not None else (self.first_cloud_at or self.started))
+            level = {"ok": "ok", "waiting": "warn", "stale": "warn"}[state]
+            text = {"ok": "fused", "waiting": "no cloud yet",
+                    "stale": f"silent for {silent:.1f} s: fused without it"}[state]
+            statuses.append(msgs.diagnostic_status(
+                f"fusion: {c}", level, text,
+                {"state": state, "rate_hz": self.rates[c].rate(now), "silent_s": silent,
+                 "clouds": self.rates[c].count, "topic": f"/{self.by_name[c].base_name}/person/points"},
+                hardware_id=self.by_name[c].base_name))
+        ms = list(self.fuse_ms)
+        stale = self.stale()
+        level = "ok" if not stale else ("error" if len(stale) == len(self.order) else "warn")
+        text = "all cameras fused" if not stale else f"fusing without {', '.join(stale)}"
+        statuses.append(msgs.diagnostic_status(NODE_NAME, level, text, {
+            "sets_published": self.sets.count, "rate_hz": self.sets.rate(now),
+            "active_cameras": [c for c in self.order if c in self.active], "stale_cameras": stale,
+            "cameras_last_set": self.last_set.get("cameras", []), "points_last_set": self.last_set.get("points", 0),
+            "fuse_ms_median": float(np.median(ms)) if ms else math.nan,  # of the last 100 sets
+            "fuse_ms_mean": float(np.mean(ms)) if ms else math.nan, "fuse_ms_max": float(np.max(ms)) if ms else math.nan,
+            "dropped_late": self.dropped_late, "dropped_incomplete": self.dropped_incomplete,
+            "skipped_busy": self.worker.replaced, "fuse_errors": self.fuse_errors,
+            "dropped_bad_messages": sum(cb.dropped[0] for cb in self._callbacks)}))
+        self.pub_diag.publish(msgs.diagnostic_array(statuses, self.last_in_ns))
+
+    def stop(self) -> None:
+        self.worker.stop()
+
+
+make_node = FusionNode
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(FusionNode, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,526 @@
+"""``segmenter`` (one per camera, ``segmenter_<camera>``): one Kinect's person cloud.
+
+The node holds no detection: it syncs the camera's streams with
+:class:`~fivesix_tracking.sync.ApproximateTimeSynchronizer` (thesis 3.1, within a Kinect) and
+calls :meth:`~fivesix_tracking.detection.segmenter.PersonSegmenter.segment` (thesis 3.2.1-3.2.2)
+on each synced set, as :mod:`fivesix_tracking.pipeline` does offline.
+
+==================================  =================================  ===========  ===========
+topic                               type                               stamp        QoS
+==================================  =================================  ===========  ===========
+in  ``/B/sd/image_depth_rect``      Image 16UC1 (mm)                   -            sensor data
+in  ``/B/sd/image_color_rect``      Image bgr8 (colour mode only)      -            sensor data
+in  ``/B/sd/camera_info``           CameraInfo                         -            sensor data
+in  ``/B/sd/points`` (use_points)   PointCloud2 organised              -            sensor data
+out ``/B/person/points``            PointCloud2 xyz float32, (N, 3),   the depth    reliable
+                                    frame ``B_ir_optical_frame``       image's
+out ``/B/person/mask``              Image mono8 0/255 (publish_mask)   the depth's  reliable
+out ``/diagnostics``                DiagnosticArray, every             the last     reliable
+                                    ``diagnostics_period``             depth's
+==================================  =================================  ===========  ===========
+
+``B`` is the camera's ``base_name`` in the camera table. Colour mode syncs depth + colour
+(+ points); background mode (street clothes) segments depth alone (+ points). A frame without a
+person still publishes an empty cloud, so fusion knows the camera is alive.
+
+Parameters: ``camera`` (the camera's name in the table; the launcher passes it), the camera table
+(``/**`` block of the params file), and ``segmenter.*`` (in the ``/**`` block too, since every
+``segmenter_<camera>`` node reads it; a ``segmenter_<camera>:`` block after it overrides values
+for one camera): ``segmenter.use_points``, ``segmenter.publish_mask``, ``segmenter.queue_size``,
+``segmenter.max_interval`` (s), ``segmenter.inter_message_lower_bound`` (s: without it, the
+ApproximateTime policy can only prove a set best when the next frame arrives, one frame period
+of latency), ``segmenter.diagnostics_period`` (s), ``segmenter.log_throttle``
+(s) and ``segmenter.detection.<group>.<key>``, every field of
+:class:`~fivesix_tracking.detection.config.DetectionConfig` (defaults: the camera's tuned ones,
+:meth:`~fivesix_tracking.detection.config.DetectionConfig.for_camera`). ROS parameters are flat,
+so a workcell box is 6 numbers ``[xmin, xmax, ymin, ymax, zmin, zmax]`` and ``.nan`` (or
+``[.nan]``) switches an optional value off. A wrong value, or a key no node knows, ends the node
+at start-up with the key's name and what was expected.
+
+Segmentation runs in a worker thread on the newest synced set (:class:`LatestWorker`): a set
+that arrives while the previous one is still being segmented replaces the one waiting
+(``skipped_busy`` in ``/diagnostics``), so an overloaded machine drops frames instead of
+publishing ever staler ones.
+
+Bad input never ends the node: a wrong encoding or size, no camera_info yet, a malformed cloud
+or a segmentation error drops that message with one throttled warning (the count is in the line
+and in ``/diagnostics``).
+
+The helpers (:func:`reject_unknown_parameters`, :class:`RateWindow`, :class:`LatestWorker`) are
+shared by the fusion and tracker nodes.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import sys
+import threading
+import time
+from collections import Counter, deque
+from types import SimpleNamespace
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.context import Context
+from sensor_msgs.msg import CameraInfo, Image, PointCloud2
+
+from . import msgs
+from .msgs import MessageError
+from .qos import RELIABLE_QOS, SENSOR_QOS
+from .runtime import FivesixNode, Param, ParameterError, drop_bad_messages, run_node
+
+NODE_NAME = "segmenter"
+PREFIX = "segmenter."
+DETECTION_PREFIX = PREFIX + "detection."
+NS_PER_S = 1_000_000_000
+RESTART_NS = NS_PER_S  # a stamp this far behind the previous one: the input restarted (a bag loop)
+
+PARAMS = (
+    Param(PREFIX + "use_points", False,
+          "also sync /B/sd/points and take the person's points from the organised cloud"),
+    Param(PREFIX + "publish_mask", True, "publish /B/person/mask (mono8) beside the cloud"),
+    Param(PREFIX + "queue_size", 5, "ApproximateTime queue per stream (messages)",
+          check=lambda v: v >= 1, expected="an integer >= 1"),
+    Param(PREFIX + "max_interval", 0.1, "largest stamp spread of a synced depth/colour set (s)",
+          check=lambda v: 0 < v <= 10, expected="seconds in (0, 10]"),
+    Param(PREFIX + "inter_message_lower_bound", 0.0,
+          "ApproximateTime's inter_message_lower_bound: no two frames of a stream closer than this (s); "
+          "lets a set go as soon as it is complete instead of at the next frame (0 = not known)",
+          check=lambda v: 0 <= v <= 10, expected="seconds in [0, 10]"),
+    Param(PREFIX + "diagnostics_period", 1.0, "seconds between /diagnostics messages",
+          check=lambda v: v > 0, expected="seconds > 0"),
+    Param(PREFIX + "log_throttle", 5.0, "at most one warning per this many seconds per kind",
+          check=lambda v: v >= 0, expected="seconds >= 0"),
+)
+
+#: Optional DetectionConfig fields (None = off) and their flat size: 0 a number, n a list.
+OPTIONAL_DETECTION: dict[str, int] = {
+    "colour.seed_zone": 6,
+    "growing.table_max_height_m": 0,
+    "robot.seed_box": 4,
+    "robot.zone": 6,
+    "points.workcell_box": 6,
+}
+#: Workcell boxes ((xmin, xmax), (ymin, ymax), (zmin, zmax)), flat as 6 numbers.
+BOX_FIELDS = frozenset(k for k, n in OPTIONAL_DETECTION.items() if n == 6)
+DETECTION_SKIP = frozenset({"mode"})  # the camera table's ``segmentation`` decides
+
+
+# ------------------------------------------------------------------------------ parameter tree
+def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, Mapping):
+            out.update(_flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def detection_parameters(defaults: Mapping[str, Any]) -> dict[str, Any]:
+    """The flat ROS parameters (``group.key`` -> value) of a nested detection config dict
+    (:meth:`DetectionConfig.to_dict`): boxes as 6 numbers, an optional value that is off
+    (``None``) as NaN (``[nan]`` for a list), integer lists of optional values as doubles (so
+    NaN fits). Keys in :data:`DETECTION_SKIP` and ``None`` values of unknown fields are left
+    out (no type to declare them with)."""
+    out: dict[str, Any] = {}
+    for key, v in _flatten(defaults).items():
+        if key in DETECTION_SKIP:
+            continue
+        if key in OPTIONAL_DETECTION:
+            n = OPTIONAL_DETECTION[key]
+            if v is None:
+                v = math.nan if n == 0 else [math.nan]
+            elif n == 0:
+                v = float(v)
+            else:
+                v = [float(x) for x in np.asarray(v, dtype=np.float64).reshape(-1)]
+        elif v is None:
+            continue
+        elif isinstance(v, (list, tuple)):
+            flat = np.asarray(v).reshape(-1).tolist()
+            v = flat if all(isinstance(x, int) and not isinstance(x, bool) for x in flat) else [float(x) for x in flat]
+        out[key] = v
+    return out
+
+
+def detection_mapping(values: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """The nested mapping :meth:`DetectionConfig.from_dict` reads, from flat parameter values
+    (the inverse of :func:`detection_parameters`): NaN -> ``None``, 6 numbers -> a box.
+
+    Raises:
+        ParameterError: a box or an optional list of the wrong length (naming ``prefix + key``).
+    """
+    nested: dict[str, Any] = {}
+    for key, v in values.items():
+        if key in OPTIONAL_DETECTION:
+            n = OPTIONAL_DETECTION[key]
+            if n == 0:
+                v = None if isinstance(v, float) and math.isnan(v) else v
+            else:
+                seq = list(v)
+                if len(seq) == 1 and isinstance(seq[0], float) and math.isnan(seq[0]):
+                    v = None
+                elif len(seq) != n or any(isinstance(x, float) and math.isnan(x) for x in seq):
+                    what = ("6 numbers [xmin, xmax, ymin, ymax, zmin, zmax] in metres" if key in BOX_FIELDS
+                            else f"{n} numbers")
+                    raise ParameterError(f"parameter '{prefix}{key}': expected {what}, or [.nan] for off, got {seq!r}")
+                elif key in BOX_FIELDS:
+                    v = [seq[0:2], seq[2:4], seq[4:6]]
+                else:
+                    v = [int(x) if float(x).is_integer() else x for x in seq]
+        node = nested
+        parts = key.split(".")
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+        node[parts[-1]] = v
+    return nested
+
+
+def declare_detection(node: FivesixNode, base: Any, prefix: str = DETECTION_PREFIX) -> Any:
+    """Declare ``prefix + group.key`` for every field of the DetectionConfig ``base`` (its values
+    are the defaults) and build the config the parameters give.
+
+    Raises:
+        ParameterError: a wrong type or value, naming the parameter and what was expected.
+    """
+    from ..detection.config import DetectionConfig, DetectionError
+
+    flat = detection_parameters(base.to_dict())
+    params = [Param(prefix + k, v, f"detection: {k} (see fivesix_tracking.detection.config)")
+              for k, v in flat.items()]
+    values = vars(node.declare_params(params))
+    given = {k[len(prefix):]: v for k, v in values.items()}
+    try:
+        return DetectionConfig.from_dict(detection_mapping(given, prefix), base, key=prefix.rstrip("."))
+    except DetectionError as exc:
+        key, _, what = str(exc).partition(": ")
+        raise ParameterError(f"parameter '{key}': {what}" if what else str(exc)) from None
+
+
+# ------------------------------------------------------------------------------ shared helpers
+#: Parameters rclpy declares itself or that the ``/**`` block gives every node.
+BUILTIN_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})
+SHARED_PARAMETERS = frozenset({"workcell_frame", "cameras"})
+#: Prefixes of parameters the ``/**`` block holds for other nodes (``segmenter.*``), and ROS's own.
+SHARED_PREFIXES = (PREFIX, "qos_overrides.")
+CAMERA_KEYS = frozenset({"base_name", "translation", "rotation", "near", "segmentation"})
+
+
+def reject_unknown_parameters(node: Any, own_prefixes: Iterable[str] = ()) -> None:
+    """Fail on a parameter override the node does not know (a typo in the params file would
+    otherwise be ignored silently and the default used).
+
+    Allowed besides the declared parameters: rclpy's own, the camera table and
+    ``workcell_frame`` (every node gets the ``/**`` block), and parameters under
+    :data:`SHARED_PREFIXES` unless they are under one of ``own_prefixes`` (then they must be
+    declared).
+
+    Raises:
+        ParameterError: naming the first unknown key, with close matches.
+    """
+    overrides = getattr(node, "_parameter_overrides", {}) or {}
+    declared = set(getattr(node, "_parameters", {}))
+    own = tuple(own_prefixes)
+    cameras = {k.split(".", 1)[0] for k in overrides if "." in k and k.split(".", 1)[1] in CAMERA_KEYS}
+    for key in sorted(overrides):
+        if key in declared or key in BUILTIN_PARAMETERS or key in SHARED_PARAMETERS:
+            continue
+        if key.split(".", 1)[0] in cameras and "." in key:
+            continue
+        if any(key.startswith(p) for p in SHARED_PREFIXES) and not any(key.startswith(p) for p in own):
+            continue
+        close = difflib.get_close_matches(key, sorted(declared), n=2, cutoff=0.85)
+        hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+        raise ParameterError(f"parameter '{key}' is not a parameter of {node.get_name()}{hint}")
+
+
+class RateWindow:
+    """Event times over a sliding window (monotonic seconds): the rate and the last time."""
+
+    def __init__(self, window_s: float = 5.0) -> None:
+        self.window_s = float(window_s)
+        self.times: deque[float] = deque()
+        self.count = 0
+        self.started = time.monotonic()
+
+    def add(self, t: float | None = None) -> None:
+        t = time.monotonic() if t is None else t
+        self.times.append(t)
+        self.count += 1
+        self._trim(t)
+
+    def _trim(self, now: float) -> None:
+        while self.times and self.times[0] < now - self.window_s:
+            self.times.popleft()
+
+    def rate(self, now: float | None = None) -> float:
+        """Events per second over the window (over the time since creation when shorter)."""
+        now = time.monotonic() if now is None else now
+        self._trim(now)
+        span = min(self.window_s, now - self.started)
+        return len(self.times) / span if span > 0.5 else 0.0
+
+    @property
+    def last(self) -> float | None:
+        return self.times[-1] if self.times else None
+
+
+class LatestWorker:
+    """Runs ``fn(item)`` in a daemon thread, on the newest item submitted.
+
+    An item submitted while the previous one still waits replaces it (counted in
+    :attr:`replaced`): under overload the freshest frame wins and no backlog of stale ones builds
+    up. The executor stays free for the subscriptions and timers, and a long call (the first
+    one loads or compiles numba kernels: seconds) does not hold up a SIGINT stop: :meth:`stop`
+    waits at most ``timeout`` and the daemon thread ends with the process. An exception of
+    ``fn`` goes to ``on_error`` and the worker goes on.
+    """
+
+    def __init__(self, fn: Any, name: str, on_error: Any) -> None:
+        self._fn, self._on_error = fn, on_error
+        self._cv = threading.Condition()
+        self._item: Any = None
+        self._pending = False
+        self._stopping = False
+        self.replaced = 0
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._thread.start()
+
+    def submit(self, item: Any) -> None:
+        with self._cv:
+            if self._pending:
+                self.replaced += 1
+            self._item, self._pending = item, True
+            self._cv.notify()
+
+    def _run(self) -> None:
+        while True:
+            with self._cv:
+                while not self._pending and not self._stopping:
+                    self._cv.wait()
+                if self._stopping:
+                    return
+                item, self._item, self._pending = self._item, None, False
+            try:
+                self._fn(item)
+            except Exception as exc:  # noqa: BLE001 - reported, the worker goes on
+                if not self._stopping:
+                    self._on_error(exc)
+
+    def stop(self, timeout: float = 2.0) -> None:
+        """Stop taking items and wait (at most ``timeout``) for the current call to end."""
+        with self._cv:
+            self._stopping = True
+            self._cv.notify()
+        if self._thread is not threading.current_thread():
+            self._thread.join(timeout)
+
+
+class Drops:
+    """Dropped inputs counted by reason, with one throttled warning per reason."""
+
+    def __init__(self, node: FivesixNode, throttle_s: float) -> None:
+        self.node = node
+        self.throttle_s = float(throttle_s)
+        self.counts: Counter[str] = Counter()
+        self._last: dict[str, float] = {}
+
+    def drop(self, reason: str, text: str) -> None:
+        self.counts[reason] += 1
+        now = time.monotonic()
+        last = self._last.get(reason)
+        if last is None or now - last >= self.throttle_s:
+            self._last[reason] = now
+            self.node.get_logger().warning(f"dropped ({reason}, {self.counts[reason]} so far): {text}")
+
+
+# ------------------------------------------------------------------------------ the node
+class SegmenterNode(FivesixNode):
+    """One camera's person segmentation (see the module docstring)."""
+
+    NODE_NAME = NODE_NAME
+
+    def __init__(self, *, context: Context | None = None, cli_args: list[str] | None = None,
+                 **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, context=context, cli_args=cli_args, **kwargs)
+        from ..bag.writer import CameraTopics
+        from ..detection.config import DetectionConfig
+        from ..sync import ApproximateTimeSynchronizer
+
+        camera = self.declare_params([Param("camera", "", "this segmenter's camera (a name of the table)")]).camera
+        self.cameras = self.declare_camera_table()
+        names = [c.name for c in self.cameras]
+        matches = [c for c in self.cameras if camera in (c.name, c.base_name)] if camera else []
+        if not matches:
+            raise ParameterError(f"parameter 'camera': expected one of the camera table ({', '.join(names)}), "
+                                 f"got {camera!r}")
+        self.cam = cam = matches[0]
+        p = vars(self.declare_params(PARAMS))
+        self.p = SimpleNamespace(**{k[len(PREFIX):]: v for k, v in p.items()})
+        base = DetectionConfig.for_camera(cam.name, cam.segmentation, near=cam.near)
+        self.config = declare_detection(self, base)
+        reject_unknown_parameters(self, own_prefixes=(PREFIX,))
+
+        self.colour_mode = cam.segmentation == "colour"
+        self.topics = t = CameraTopics.for_camera(cam.base_name)
+        self.out_points = f"/{cam.base_name}/person/points"
+        self.out_mask = f"/{cam.base_name}/person/mask"
+        # the synced streams, in synchroniser topic order
+        self.streams = ["depth"] + (["colour"] if self.colour_mode else []) + (["points"] if self.p.use_points else [])
+        bound_ns = int(self.p.inter_message_lower_bound * NS_PER_S)
+        self.sync = (ApproximateTimeSynchronizer(len(self.streams), self.p.queue_size,
+                                                 max_interval_ns=int(self.p.max_interval * NS_PER_S),
+                                                 inter_message_lower_bounds_ns=[bound_ns] * len(self.streams))
+                     if len(self.streams) > 1 else None)
+        self.intrinsics = None
+        self.segmenter = None
+        self.drops = Drops(self, self.p.log_throttle)
+        self.rate = RateWindow()
+        self.segment_ms: deque[float] = deque(maxlen=100)
+        self.last_status = "waiting"
+        self.last_points = 0
+        self.last_stamp_ns = 0
+        self._last_in: dict[str, int] = {}
+
+        self.pub_points = self.create_publisher(PointCloud2, self.out_points, RELIABLE_QOS)
+        self.pub_mask = self.create_publisher(Image, self.out_mask, RELIABLE_QOS) if self.p.publish_mask else None
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE_QOS)
+        subs = [(CameraInfo, t.camera_info, self.on_info), (Image, t.depth, self.on_depth)]
+        if self.colour_mode:
+            subs.append((Image, t.color, self.on_colour))
+        if self.p.use_points:
+            subs.append((PointCloud2, t.points, self.on_points))
+        self.worker = LatestWorker(self._segment, f"segment_{cam.name}",
+                                   lambda exc: self.drops.drop("error", f"{type(exc).__name__}: {exc}"))
+        self._callbacks = [drop_bad_messages(self, topic, cb, self.p.log_throttle) for _, topic, cb in subs]
+        self._subs = [self.create_subscription(cls, topic, cb, SENSOR_QOS)
+                      for (cls, topic, _), cb in zip(subs, self._callbacks)]
+        self.create_timer(self.p.diagnostics_period, self.publish_diagnostics)
+        self.get_logger().info(
+            f"{cam.name}: {cam.segmentation} mode, syncing {' + '.join(self.streams)} "
+            f"from /{cam.base_name}/sd/*, publishing {self.out_points}"
+            f"{' and ' + self.out_mask if self.pub_mask else ''}")
+
+    # ------------------------------------------------------------------ inputs
+    def on_info(self, msg: CameraInfo) -> None:
+        from ..detection.config import DetectionError
+        from ..detection.segmenter import PersonSegmenter
+
+        intr = msgs.camera_info_to_intrinsics(msg, self.topics.camera_info)
+        if intr == self.intrinsics:
+            return
+        try:
+            seg = PersonSegmenter(self.config, intr, self.cam.segmentation, T_world_cam=self.cam.T_world_cam,
+                                  camera=self.cam.name, near=self.cam.near)
+        except DetectionError as exc:
+            raise MessageError(f"{self.topics.camera_info}: {exc}") from None
+        if self.intrinsics is not None:
+            self.get_logger().info(f"{self.cam.name}: camera_info changed; segmenter rebuilt")
+        self.intrinsics, self.segmenter = intr, seg
+
+    def _shape(self, topic: str) -> tuple[int, int]:
+        if self.intrinsics is None:
+            raise MessageError(f"{topic}: no camera_info yet on {self.topics.camera_info}")
+        return (self.intrinsics.height, self.intrinsics.width)
+
+    def _restarted(self, stream: str, stamp: int) -> None:
+        last = self._last_in.get(stream)
+        self._last_in[stream] = stamp
+        if last is not None and stamp < last - RESTART_NS and self.sync is not None:
+            self.get_logger().info(f"{self.cam.name}: {stream} stamps went back {(last - stamp) / 1e9:.1f} s "
+                                   "(the input restarted): synchroniser reset")
+            self.sync.reset()
+            self._last_in = {stream: stamp}
+
+    def on_depth(self, msg: Image) -> None:
+        topic = self.topics.depth
+        depth = msgs.image_to_array(msg, topic, encodings=("16UC1", "mono16"), shape=self._shape(topic))
+        stamp = msgs.header_ns(msg)
+        self._restarted("depth", stamp)
+        item = (stamp, msg.header.frame_id or self.cam.frame_id, depth)
+        if self.sync is None:
+            self.worker.submit((self.segmenter, item, None, None))
+        else:
+            self._feed(0, stamp, item)
+
+    def on_colour(self, msg: Image) -> None:
+        topic = self.topics.color
+        colour = msgs.image_to_array(msg, topic, encodings=("bgr8", "rgb8", "8UC3"), shape=self._shape(topic))
+        stamp = msgs.header_ns(msg)
+        self._restarted("colour", stamp)
+        self._feed(1, stamp, colour)
+
+    def on_points(self, msg: PointCloud2) -> None:
+        topic = self.topics.points
+        shape = self._shape(topic)
+        xyz = msgs.cloud_to_xyz(msg, topic)
+        if xyz.shape != shape + (3,):
+            raise MessageError(f"{topic}: expected an organised {shape[1]}x{shape[0]} cloud, "
+                               f"got {msg.width}x{msg.height}")
+        stamp = msgs.header_ns(msg)
+        self._restarted("points", stamp)
+        self._feed(self.streams.index("points"), stamp, xyz)
+
+    def _feed(self, index: int, stamp: int, item: Any) -> None:
+        assert self.sync is not None
+        for s in self.sync.add(index, stamp, item):
+            got = dict(zip(self.streams, s))
+            self.worker.submit((self.segmenter, got["depth"], got.get("colour"), got.get("points")))
+
+    # ------------------------------------------------------------------ the core call (worker thread)
+    def _segment(self, job: tuple[Any, tuple[int, str, np.ndarray], np.ndarray | None, np.ndarray | None]) -> None:
+        segmenter, (stamp, frame, depth), colour, points = job
+        t0 = time.perf_counter()
+        try:
+            r = segmenter.segment(depth, colour, points)
+        except Exception as exc:  # noqa: BLE001 - a frame the core cannot handle is dropped, not fatal
+            self.drops.drop("segmentation_error", f"{self.cam.name}: frame stamped {stamp} ns: "
+                                                  f"{type(exc).__name__}: {exc}")
+            return
+        self.segment_ms.append(1000.0 * (time.perf_counter() - t0))
+        self.pub_points.publish(msgs.xyz_to_cloud(r.points_cam, stamp, frame, self.out_points))
+        if self.pub_mask is not None:
+            self.pub_mask.publish(msgs.array_to_image(r.mask, "mono8", stamp, frame, self.out_mask))
+        self.rate.add()
+        self.last_status, self.last_points, self.last_stamp_ns = r.status, len(r.points_cam), stamp
+
+    # ------------------------------------------------------------------ diagnostics
+    def publish_diagnostics(self) -> None:
+        now = time.monotonic()
+        rate = self.rate.rate(now)
+        last = self.rate.last
+        silent = last is None or now - last > max(2.0, 3 * self.p.diagnostics_period)
+        ms = list(self.segment_ms)
+        dropped = {f"dropped_{k}": v for k, v in sorted(self.drops.counts.items())}
+        bad = sum(cb.dropped[0] for cb in self._callbacks)
+        values = {
+            "camera": self.cam.name, "mode": self.cam.segmentation, "streams": "+".join(self.streams),
+            "frames_segmented": self.rate.count, "rate_hz": rate,
+            "segment_ms_median": float(np.median(ms)) if ms else math.nan,  # of the last 100 frames
+            "segment_ms_mean": float(np.mean(ms)) if ms else math.nan,
+            "segment_ms_max": float(np.max(ms)) if ms else math.nan,
+            "last_status": self.last_status, "last_points": self.last_points,
+            "dropped_bad_messages": bad, "skipped_busy": self.worker.replaced, **dropped,
+            "camera_info": self.intrinsics is not None,
+        }
+        level, text = ("warn", "no frames segmented recently") if silent else ("ok", f"segmenting at {rate:.1f} Hz")
+        st = msgs.diagnostic_status(f"{self.get_name()}: {self.cam.name}", level, text, values,
+                                    hardware_id=self.cam.base_name)
+        self.pub_diag.publish(msgs.diagnostic_array([st], self.last_stamp_ns))
+
+    def stop(self) -> None:
+        self.worker.stop()
+
+
+make_node = SegmenterNode
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(SegmenterNode, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

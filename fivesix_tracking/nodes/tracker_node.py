@@ -1,0 +1,581 @@
+"""``tracker``: the arm tracker (thesis 3.3) on each fused cloud, and what a robot needs of it.
+
+The node holds no tracking: :func:`~fivesix_tracking.tracker.build_tracker` builds the
+:class:`~fivesix_tracking.tracker.ArmTracker` of the configured profile, and each fused cloud is
+one :meth:`~fivesix_tracking.tracker.ArmTracker.step`. What is here turns its
+:class:`~fivesix_tracking.tracker.TrackResult` into messages.
+
+==========================================  ==================================  ===========  ========
+topic                                       type                                stamp        QoS
+==========================================  ==================================  ===========  ========
+in  ``/fivesix/person/points``              PointCloud2 xyz, workcell frame     -            reliable
+out ``/fivesix/joints``                     geometry_msgs/PoseArray             the cloud's  reliable
+out ``/fivesix/arm_cylinders``              visualization_msgs/MarkerArray      the cloud's  reliable
+out ``/fivesix/arm_cylinders_predicted``    MarkerArray, the grown envelope     the cloud's  reliable
+out ``/fivesix/status``                     std_msgs/String, JSON               the cloud's  reliable
+out ``/diagnostics``                        DiagnosticArray                     the cloud's  reliable
+out ``/collision_object``                   moveit_msgs/CollisionObject (when   the cloud's  reliable
+                                            ``moveit_msgs`` imports)
+==========================================  ==================================  ===========  ========
+
+Every output carries the stamp of the fused cloud it was computed from (never ``now()``), so
+``now - stamp`` downstream is the latency from the cameras' capture.
+
+Joints: ``/fivesix/joints`` is a ``PoseArray`` of the nine joints in DESIGN's order (chest,
+neck, head, right shoulder/elbow/wrist, left shoulder/elbow/wrist; :data:`~fivesix_tracking.
+joints.JOINT_NAMES`), the same type and layout as ``/groundtruth/joints``, so the two compare
+index by index. A missing joint is *explicit*: its position is NaN (x = y = z = NaN, identity
+orientation); it is never dropped (the array always has nine poses) nor frozen at its last value.
+``/fivesix/status`` (one JSON object per cloud) repeats it by name::
+
+    {"node": "tracker", "stamp_ns": .., "frame": k, "person": true,
+     "missing_joints": ["left_wrist"], "present": {"chest": true, ...},
+     "latency_ms": .., "processing_ms": .., "points": N, "profile": "seed"}
+
+(``JointState`` was not used: its positions are joint angles, not points; a ``MarkerArray`` alone
+cannot say "missing" except by a DELETE, which is an instruction to a viewer, not data.)
+With fewer than ``min_person_points`` points in the fused cloud nobody is there: all nine joints
+are missing (the fixed torso is not seen either), ``person`` is false, and the markers and
+collision objects are removed; the same after ``person_timeout`` s without any cloud (then
+stamped with the last cloud's stamp plus the silence, and ``"event": "person_lost"`` in the
+status).
+
+Markers (``/fivesix/arm_cylinders``, DESIGN): per arm bone a ``CYLINDER`` (ns ``arm_cylinders``,
+id = the index of the bone's child joint in the joint order: 4 right upper arm, 5 right forearm,
+7 left upper arm, 8 left forearm) with scale.x = scale.y = the diameter, scale.z = the length,
+the pose at the midpoint and its z along the bone; a ``SPHERE`` per joint (ns ``joints``, id =
+joint index); the torso ``CUBE`` (ns ``body``, id 0) and the head ``CYLINDER`` (ns ``body``,
+id 2). A missing limb or joint gets a ``DELETE`` of its id.
+
+Prediction (``/fivesix/arm_cylinders_predicted``, ns suffixed ``_predicted``): where the arms may
+be ``prediction_horizon`` s after the publish time. Until the tracker predicts motion, it is the
+current envelope grown by ``max_speed * (prediction_horizon + latency)`` - radius, both ends
+and the joint spheres (:func:`inflate_cylinder`) - with the latency measured for that very
+message (``now - stamp`` just before publishing; outside [0, ``max_latency``] it is clamped with
+a warning: the stamps are then not on this node's clock).
+
+MoveIt (``/collision_object``, when ``collision_objects`` is true and ``moveit_msgs`` imports;
+without it the node runs the same and logs once): one object per shape, ids
+``<collision_prefix><shape>`` (``right_upper_arm`` ... ``left_forearm``, ``torso``, ``head``),
+each one ``SolidPrimitive`` (cylinders [height, radius], the torso a box [x, y, z]) at the object
+pose: ``ADD`` on first sight (or when its size changes), ``MOVE`` after, ``REMOVE`` when the limb
+goes missing or the person is lost (a MOVE cannot reshape an object, so a per-shape object keeps
+an articulated arm exact).
+
+Each cloud is tracked in a worker thread (:class:`~.segmenter_node.LatestWorker`): a cloud that
+arrives while the previous one is still being tracked replaces the one waiting
+(``skipped_busy``): the filters then take a longer step, rather than the outputs falling behind.
+``processing_ms`` is from the cloud's arrival to the status (queueing included).
+
+``/diagnostics`` every ``diagnostics_period``: ``tracker`` (frames, rate, latency from input
+stamp to publish and processing time, mean and max over the period) and one status per filter
+(``tracker: right_elbow`` ...: survival diagnostic D, inner-point count, present).
+
+Parameters (read-only): ``body_config`` (path of a ``body.yaml``, as ``fivesix synth`` writes)
+or, when it is empty, ``body.chest`` ... ``body.left_shoulder`` ([x, y, z] m, workcell frame)
+in the params file: required (both profiles build on the subject's fixed torso); ``profile``
+(``seed`` | ``default``) and every other field of :class:`~fivesix_tracking.tracker.TrackerConfig`
+under its own name (defaults: the profile's); ``prediction_horizon`` (s), ``max_speed`` (m/s), ``max_latency`` (s),
+``joint_radius`` (m), ``min_person_points``, ``person_timeout`` (s), ``collision_objects``,
+``collision_prefix``, ``diagnostics_period`` (s), ``log_throttle`` (s); ``workcell_frame`` from
+the ``/**`` block. With the params file, a command-line value must name the node to beat the
+file's ``tracker:`` block: ``--ros-args --params-file config/workcell.yaml -p
+tracker:body_config:=DIR/body.yaml``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+import sys
+import threading
+import time
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseArray
+from rclpy.context import Context
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
+
+from ..joints import JOINT_INDEX, JOINT_NAMES, N_JOINTS, TRACKED_JOINTS
+from . import msgs
+from .qos import RELIABLE_QOS
+from .runtime import FivesixNode, Param, ParameterError, drop_bad_messages, run_node
+from .segmenter_node import RESTART_NS, LatestWorker, RateWindow, reject_unknown_parameters
+
+NODE_NAME = "tracker"
+IN_TOPIC = "/fivesix/person/points"
+JOINTS_TOPIC = "/fivesix/joints"
+CYLINDERS_TOPIC = "/fivesix/arm_cylinders"
+PREDICTED_TOPIC = "/fivesix/arm_cylinders_predicted"
+STATUS_TOPIC = "/fivesix/status"
+COLLISION_TOPIC = "/collision_object"
+BODY_JOINTS = ("chest", "neck", "head", "right_shoulder", "left_shoulder")
+NS_CYLINDERS, NS_JOINTS, NS_BODY = "arm_cylinders", "joints", "body"
+TORSO_ID, HEAD_ID = JOINT_INDEX["chest"], JOINT_INDEX["head"]
+
+PARAMS = (
+    Param("workcell_frame", "workcell", "frame of the fused cloud and of every output",
+          check=bool, expected="a frame name"),
+    Param("body_config", "", "the subject's body.yaml (fixed chest, neck, head, shoulders); "
+          "empty: the body.* parameters"),
+    *(Param(f"body.{j}", [], f"{j} [x, y, z] in the workcell frame (m), when body_config is empty",
+            type=Parameter.Type.DOUBLE_ARRAY) for j in BODY_JOINTS),
+    Param("profile", "seed", "tracker profile: seed (the thesis) or default (our best)"),
+    Param("prediction_horizon", 0.3, "the predicted envelope is for this long after publishing (s)",
+          check=lambda v: 0 <= v <= 10, expected="seconds in [0, 10]"),
+    Param("max_speed", 1.6, "speed the predicted envelope grows by (m/s; ISO 13855 hand speed)",
+          check=lambda v: 0 <= v <= 20, expected="m/s in [0, 20]"),
+    Param("max_latency", 2.0, "latency above this (s) is taken as this for the prediction, with a warning "
+          "(stamps not on this clock: a bag without use_sim_time?)", check=lambda v: v > 0, expected="seconds > 0"),
+    Param("joint_radius", 0.04, "radius of the joint SPHERE markers (m)",
+          check=lambda v: v > 0, expected="metres > 0"),
+    Param("min_person_points", 50, "fewer fused points: nobody there, every joint missing",
+          check=lambda v: v >= 0, expected="an integer >= 0"),
+    Param("person_timeout", 1.0, "no fused cloud for this long (wall s): the person is lost",
+          check=lambda v: v > 0, expected="seconds > 0"),
+    Param("collision_objects", True, "publish moveit_msgs/CollisionObject on /collision_object "
+          "(when moveit_msgs imports)"),
+    Param("collision_prefix", "fivesix_person_", "id prefix of the collision objects",
+          check=bool, expected="a non-empty string"),
+    Param("diagnostics_period", 1.0, "seconds between /diagnostics messages",
+          check=lambda v: v > 0, expected="seconds > 0"),
+    Param("log_throttle", 5.0, "at most one warning per this many seconds per kind",
+          check=lambda v: v >= 0, expected="seconds >= 0"),
+)
+
+TRACKER_DESCRIPTIONS = {
+    "particles": "particles per filter",
+    "sigma_el": "motion noise of the elevation (rad)",
+    "sigma_az": "motion noise of the azimuth (rad)",
+    "upper_arm": "upper-arm bone length (m)",
+    "forearm": "forearm bone length (m)",
+    "radius": "arm cylinder radius (m)",
+    "min_inner_points": "fewer inner points at the best particle: the joint is missing",
+    "elbow_limits": "elbow [el_min, el_max, az_min, az_max] (rad, arm frame)",
+    "wrist_limits": "wrist [el_min, el_max, az_min, az_max] (rad, arm frame)",
+    "start_elbow": "start pose of the elbow [el, az] (rad)",
+    "start_wrist": "start pose of the wrist [el, az] (rad)",
+    "init_spread": "half-width of the uniform start box (rad)",
+    "resampling": "resampling scheme",
+    "boundary": "how a particle leaving the limits comes back",
+    "grid_cell": "the observation model's point grid cell (m)",
+    "torso_exclusion": "bones may not cross the torso box",
+    "torso_depth": "torso box depth (m)",
+    "torso_height": "torso box height (m)",
+    "head_radius": "head cylinder radius (m)",
+    "seed": "random seed of the filters",
+}
+
+
+# ------------------------------------------------------------------------------ pure helpers
+def tracker_params(profile: str) -> tuple[Param, ...]:
+    """One parameter per :class:`TrackerConfig` field but ``profile``, its default the profile's."""
+    from ..tracker import TrackerConfigError, make_config
+
+    try:
+        base = make_config(profile)
+    except TrackerConfigError as exc:
+        raise ParameterError(f"parameter 'profile': {_tracker_error_text(exc)}") from None
+    out = []
+    for f in dataclasses.fields(base):
+        if f.name == "profile":
+            continue
+        v = getattr(base, f.name)
+        if isinstance(v, tuple):
+            v = [float(x) for x in v]
+        out.append(Param(f.name, v, TRACKER_DESCRIPTIONS.get(f.name, f"TrackerConfig.{f.name}")))
+    return tuple(out)
+
+
+def _tracker_error_text(exc: Exception) -> str:
+    m = re.search(r"key '(\w+)' (.*)", str(exc))
+    return m.group(2) if m else str(exc)
+
+
+def tracker_config(values: dict[str, Any]) -> Any:
+    """:meth:`TrackerConfig.from_params` of the parameter values.
+
+    Raises:
+        ParameterError: naming the parameter the config rejects.
+    """
+    from ..tracker import TrackerConfig, TrackerConfigError
+
+    try:
+        return TrackerConfig.from_params(values)
+    except TrackerConfigError as exc:
+        m = re.search(r"key '(\w+)' (.*)", str(exc))
+        if m:
+            raise ParameterError(f"parameter '{m.group(1)}': {m.group(2)}") from None
+        raise ParameterError(str(exc)) from None
+
+
+def body_from_params(path: str, inline: dict[str, list[float]]) -> Any:
+    """The subject's :class:`BodyConfig`: from ``path`` when given, else the inline ``body.*``.
+
+    Raises:
+        ParameterError: neither given, a partial inline body, or a body config the core rejects
+            (the message names the file or parameter and the key).
+    """
+    from ..tracker.body_config import BodyConfigError, body_config_from_dict, load_body_config
+
+    given = {k: v for k, v in inline.items() if v}
+    try:
+        if path:
+            return load_body_config(path)
+        if not given:
+            raise ParameterError(
+                "parameter 'body_config' is not set: the tracker needs the subject's body (fixed chest, neck, "
+                "head, shoulders): a body.yaml as `fivesix synth` writes it, or body.chest ... body.left_shoulder "
+                "([x, y, z] m) in the params file")
+        missing = [j for j in BODY_JOINTS if j not in given]
+        if missing:
+            raise ParameterError(f"parameter 'body.{missing[0]}': expected [x, y, z] in metres "
+                                 f"(the body.* parameters go together), got []")
+        return body_config_from_dict({"joints": given}, "parameters body.*")
+    except BodyConfigError as exc:
+        raise ParameterError(f"parameter 'body_config': {exc}") from None
+
+
+def inflate_cylinder(a: np.ndarray, b: np.ndarray, radius: float, margin: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """A cylinder grown by ``margin`` everywhere: each cap pushed ``margin`` out along the axis,
+    the radius + ``margin`` (so it holds every point within ``margin`` of the original)."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    d = b - a
+    n = float(np.linalg.norm(d))
+    axis = d / n if n > 0 else np.array([0.0, 0.0, 1.0])
+    return a - margin * axis, b + margin * axis, float(radius) + float(margin)
+
+
+def prediction_margin(max_speed: float, horizon_s: float, latency_s: float) -> float:
+    """How far a hand can move from what was seen until the end of the horizon (m)."""
+    return float(max_speed) * (float(horizon_s) + max(0.0, float(latency_s)))
+
+
+@dataclasses.dataclass(frozen=True)
+class Shape:
+    """One collision shape: a cylinder (``dimensions`` [height, radius]) or a box ([x, y, z]) at
+    ``position`` with ``orientation`` (x, y, z, w)."""
+
+    name: str
+    kind: str
+    dimensions: tuple[float, ...]
+    position: tuple[float, float, float]
+    orientation: tuple[float, float, float, float]
+
+
+def cylinder_shape(name: str, a: np.ndarray, b: np.ndarray, radius: float) -> Shape:
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return Shape(name, "cylinder", (round(float(np.linalg.norm(b - a)), 6), round(float(radius), 6)),
+                 tuple(float(x) for x in 0.5 * (a + b)), msgs.axis_quaternion(b - a))  # type: ignore[arg-type]
+
+
+def box_shape(name: str, centre: np.ndarray, axes: np.ndarray, half_extents: np.ndarray) -> Shape:
+    return Shape(name, "box", tuple(round(2.0 * float(h), 6) for h in half_extents),
+                 tuple(float(x) for x in centre), msgs.matrix_quaternion(np.asarray(axes).T))  # type: ignore[arg-type]
+
+
+class CollisionScene:
+    """Which collision objects the planning scene holds, and the operations that keep it equal
+    to the shapes seen: ``add`` on first sight or a new size, ``move`` after, ``remove`` when a
+    shape is no longer seen."""
+
+    def __init__(self, prefix: str) -> None:
+        self.prefix = prefix
+        self.objects: dict[str, tuple[str, tuple[float, ...]]] = {}  # id -> (kind, dimensions)
+
+    def update(self, shapes: Iterable[Shape]) -> list[tuple[str, str, Shape | None]]:
+        """Operations ``(operation, object id, shape or None)`` for this frame's shapes."""
+        ops: list[tuple[str, str, Shape | None]] = []
+        seen = set()
+        for s in shapes:
+            oid = self.prefix + s.name
+            seen.add(oid)
+            known = self.objects.get(oid)
+            op = "move" if known == (s.kind, s.dimensions) else "add"
+            self.objects[oid] = (s.kind, s.dimensions)
+            ops.append((op, oid, s))
+        for oid in [o for o in self.objects if o not in seen]:
+            del self.objects[oid]
+            ops.append(("remove", oid, None))
+        return ops
+
+    def clear(self) -> list[tuple[str, str, Shape | None]]:
+        """Remove everything."""
+        return self.update(())
+
+
+def result_markers(joints: np.ndarray, present: np.ndarray, cylinders: Sequence[Any], torso: Any, head: Any,
+                   person: bool, stamp_ns: int, frame_id: str, *, joint_radius: float, margin: float = 0.0,
+                   suffix: str = "", rgba: Sequence[float] = msgs.RGBA_CURRENT, topic: str = "?") -> MarkerArray:
+    """The marker array of one frame (module docstring), grown by ``margin`` (the prediction)."""
+    from ..tracker.shapes import ARM_BONES
+
+    markers = []
+    for cyl, (_, _, child) in zip(cylinders, ARM_BONES):
+        ns = NS_CYLINDERS + suffix
+        if person and cyl.present and present[child]:
+            a, b, r = inflate_cylinder(cyl.a, cyl.b, cyl.radius, margin)
+            markers.append(msgs.cylinder_marker(a, b, r, marker_id=child, ns=ns, stamp_ns=stamp_ns,
+                                                frame_id=frame_id, topic=topic, rgba=rgba))
+        else:
+            markers.append(msgs.delete_marker(child, ns, stamp_ns, frame_id, topic))
+    for i in range(N_JOINTS):
+        ns = NS_JOINTS + suffix
+        if person and present[i] and np.all(np.isfinite(joints[i])):
+            markers.append(msgs.sphere_marker(joints[i], joint_radius + margin, marker_id=i, ns=ns, stamp_ns=stamp_ns,
+                                              frame_id=frame_id, topic=topic))
+        else:
+            markers.append(msgs.delete_marker(i, ns, stamp_ns, frame_id, topic))
+    ns = NS_BODY + suffix
+    if person and torso is not None:
+        markers.append(msgs.box_marker(torso.centre, torso.axes, np.asarray(torso.half_extents) + margin,
+                                       marker_id=TORSO_ID, ns=ns, stamp_ns=stamp_ns, frame_id=frame_id, topic=topic))
+        a, b, r = inflate_cylinder(head.a, head.b, head.radius, margin)
+        markers.append(msgs.cylinder_marker(a, b, r, marker_id=HEAD_ID, ns=ns, stamp_ns=stamp_ns,
+                                            frame_id=frame_id, topic=topic, rgba=msgs.RGBA_BODY))
+    else:
+        markers += [msgs.delete_marker(TORSO_ID, ns, stamp_ns, frame_id, topic),
+                    msgs.delete_marker(HEAD_ID, ns, stamp_ns, frame_id, topic)]
+    return msgs.marker_array(markers)
+
+
+# ------------------------------------------------------------------------------ the node
+class TrackerNode(FivesixNode):
+    """The tracker on each fused cloud (see the module docstring)."""
+
+    NODE_NAME = NODE_NAME
+
+    def __init__(self, *, context: Context | None = None, cli_args: list[str] | None = None,
+                 **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, context=context, cli_args=cli_args, **kwargs)
+        from ..tracker import FILTERS, build_tracker
+
+        self.p = p = self.declare_params(PARAMS)
+        values = vars(self.declare_params(tracker_params(p.profile)))
+        reject_unknown_parameters(self)
+        self.config = tracker_config({"profile": p.profile, **values})
+        inline = {j: vars(p)[f"body.{j}"] for j in BODY_JOINTS}
+        self.body = body_from_params(p.body_config, inline)
+        self.tracker = build_tracker(self.body, self.config)
+        self.filters = [f"{side}_{joint}" for side, joint in FILTERS]
+        self.frame = p.workcell_frame
+
+        self.pub_joints = self.create_publisher(PoseArray, JOINTS_TOPIC, RELIABLE_QOS)
+        self.pub_cyl = self.create_publisher(MarkerArray, CYLINDERS_TOPIC, RELIABLE_QOS)
+        self.pub_pred = self.create_publisher(MarkerArray, PREDICTED_TOPIC, RELIABLE_QOS)
+        self.pub_status = self.create_publisher(String, STATUS_TOPIC, RELIABLE_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE_QOS)
+        self.scene = CollisionScene(p.collision_prefix)
+        self.pub_collision = None
+        if p.collision_objects:
+            if msgs.moveit_available():
+                from moveit_msgs.msg import CollisionObject  # type: ignore[import-not-found]
+
+                self.pub_collision = self.create_publisher(CollisionObject, COLLISION_TOPIC, RELIABLE_QOS)
+            else:
+                self.get_logger().info("moveit_msgs does not import: no /collision_object")
+        self.last_stamp_ns: int | None = None
+        self.last_cloud_at: float | None = None  # monotonic
+        self.last_result: Any = None  # the last TrackResult
+        self.person = False
+        self.last: dict[str, Any] = {}  # the last status
+        self.rate = RateWindow()
+        self.window_latency: list[float] = []  # since the last diagnostics
+        self.window_processing: list[float] = []
+        self.out_of_order = 0
+        self.track_errors = 0
+        self.lock = threading.Lock()  # one frame's outputs, or the person-lost ones, at a time
+        self.worker = LatestWorker(self._track, "track", self._track_failed)
+
+        self.callback = drop_bad_messages(self, IN_TOPIC, self.on_cloud, p.log_throttle)
+        self.create_subscription(PointCloud2, IN_TOPIC, self.callback, RELIABLE_QOS)
+        self.create_timer(min(0.1, p.person_timeout / 4), self.check_person)
+        self.create_timer(p.diagnostics_period, self.publish_diagnostics)
+        self.get_logger().info(
+            f"profile {self.config.profile}, {self.config.particles} particles a filter, body "
+            f"{p.body_config or 'from the body.* parameters'}; {IN_TOPIC} -> {JOINTS_TOPIC}, {CYLINDERS_TOPIC}, "
+            f"{PREDICTED_TOPIC} (horizon {p.prediction_horizon:g} s)")
+
+    def now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    # ------------------------------------------------------------------ per cloud
+    def on_cloud(self, msg: PointCloud2) -> None:
+        cloud = msgs.cloud_to_xyz(msg, IN_TOPIC).reshape(-1, 3)
+        stamp = msgs.header_ns(msg)
+        if msg.header.frame_id and msg.header.frame_id != self.frame:
+            raise msgs.MessageError(f"{IN_TOPIC}: frame {msg.header.frame_id!r}, expected {self.frame!r}")
+        reset = False
+        if self.last_stamp_ns is not None:
+            if stamp < self.last_stamp_ns - RESTART_NS:
+                self.get_logger().info(f"{IN_TOPIC}: stamps went back {(self.last_stamp_ns - stamp) / 1e9:.1f} s "
+                                       "(the input restarted): tracker reset")
+                reset = True
+            elif stamp <= self.last_stamp_ns:
+                self.out_of_order += 1
+                raise msgs.MessageError(f"{IN_TOPIC}: stamp {stamp} ns is not after the previous {self.last_stamp_ns} ns")
+        self.last_stamp_ns = stamp
+        self.last_cloud_at = time.monotonic()
+        self.worker.submit((stamp, cloud, reset, time.perf_counter()))
+
+    def _track(self, job: tuple[int, np.ndarray, bool, float]) -> None:
+        """The core call and the outputs of one cloud (worker thread)."""
+        stamp, cloud, reset, t0 = job
+        with self.lock:
+            if reset:
+                self.tracker.reset()
+            self._track_locked(stamp, cloud, t0)
+
+    def _track_failed(self, exc: Exception) -> None:
+        self.track_errors += 1
+        self.get_logger().error(f"tracking failed on a cloud ({self.track_errors} so far): {type(exc).__name__}: {exc}",
+                                throttle_duration_sec=self.p.log_throttle or None)
+
+    def _track_locked(self, stamp: int, cloud: np.ndarray, t0: float) -> None:
+        r = self.tracker.step(cloud, stamp)
+        person = len(cloud) >= self.p.min_person_points
+        joints = r.joints if person else np.full((N_JOINTS, 3), np.nan)
+        present = r.present if person else np.zeros(N_JOINTS, dtype=bool)
+        self.person = person
+        frame = self.frame
+
+        self.pub_joints.publish(msgs.joints_to_pose_array(joints, stamp, frame, JOINTS_TOPIC))
+        self.pub_cyl.publish(result_markers(joints, present, r.cylinders, r.shapes.torso, r.shapes.head, person,
+                                            stamp, frame, joint_radius=self.p.joint_radius, topic=CYLINDERS_TOPIC))
+        latency_s = (self.now_ns() - stamp) / 1e9
+        if not 0 <= latency_s <= self.p.max_latency:
+            self.get_logger().warning(
+                f"{IN_TOPIC}: latency {latency_s:.3f} s outside [0, max_latency = {self.p.max_latency:g} s]: the "
+                "graph is behind (starting?) or the stamps are not on this node's clock (a bag without "
+                "use_sim_time?); the prediction uses "
+                f"{min(max(latency_s, 0.0), self.p.max_latency):g} s", throttle_duration_sec=self.p.log_throttle or None)
+            latency_s = min(max(latency_s, 0.0), self.p.max_latency)
+        margin = prediction_margin(self.p.max_speed, self.p.prediction_horizon, latency_s)
+        self.pub_pred.publish(result_markers(joints, present, r.cylinders, r.shapes.torso, r.shapes.head, person,
+                                             stamp, frame, joint_radius=self.p.joint_radius, margin=margin,
+                                             suffix="_predicted", rgba=msgs.RGBA_PREDICTED, topic=PREDICTED_TOPIC))
+        if self.pub_collision is not None:
+            self._publish_collision(self._shapes(r, present) if person else [], stamp)
+        processing_ms = 1000.0 * (time.perf_counter() - t0)
+        latency_ms = (self.now_ns() - stamp) / 1e6
+        self.last = {
+            "node": NODE_NAME, "stamp_ns": stamp, "frame": int(r.frame), "person": person,
+            "missing_joints": [n for n, ok in zip(JOINT_NAMES, present) if not ok],
+            "present": {n: bool(ok) for n, ok in zip(JOINT_NAMES, present)},
+            "latency_ms": round(latency_ms, 2), "processing_ms": round(processing_ms, 2),
+            "prediction_margin_m": round(margin, 4), "points": len(cloud), "profile": self.config.profile,
+        }
+        self.pub_status.publish(msgs.json_string(self.last))
+        self.last_result = r
+        self.rate.add()
+        self.window_latency.append(latency_ms)
+        self.window_processing.append(processing_ms)
+
+    def _shapes(self, r: Any, present: np.ndarray) -> list[Shape]:
+        from ..tracker.shapes import ARM_BONES
+
+        out = [cylinder_shape(name, c.a, c.b, c.radius)
+               for c, (name, _, child) in zip(r.cylinders, ARM_BONES) if c.present and present[child]]
+        t, h = r.shapes.torso, r.shapes.head
+        out.append(box_shape("torso", t.centre, t.axes, t.half_extents))
+        out.append(cylinder_shape("head", h.a, h.b, h.radius))
+        return out
+
+    def _publish_collision(self, shapes: list[Shape], stamp: int) -> None:
+        assert self.pub_collision is not None
+        for op, oid, s in self.scene.update(shapes):
+            if s is None:
+                obj = msgs.collision_object(oid, op, stamp, self.frame, topic=COLLISION_TOPIC)
+            else:
+                obj = msgs.collision_object(oid, op, stamp, self.frame, shape=s.kind, dimensions=s.dimensions,
+                                            position=s.position, orientation=s.orientation, topic=COLLISION_TOPIC)
+            self.pub_collision.publish(obj)
+
+    # ------------------------------------------------------------------ person lost
+    def check_person(self) -> None:
+        if not self.person or self.last_cloud_at is None:
+            return
+        silent = time.monotonic() - self.last_cloud_at
+        if silent <= self.p.person_timeout:
+            return
+        with self.lock:  # not between a frame's outputs
+            if self.person:
+                self._person_lost(silent)
+
+    def _person_lost(self, silent: float) -> None:
+        self.person = False
+        # on the input's clock: the last cloud's stamp plus the silence (a stamp of its own, so it
+        # is not mistaken for that cloud's output)
+        stamp = (self.last_stamp_ns or 0) + int(silent * 1e9)
+        self.get_logger().warning(f"no fused cloud for {silent:.1f} s: person lost")
+        nan = np.full((N_JOINTS, 3), np.nan)
+        none = np.zeros(N_JOINTS, dtype=bool)
+        r = self.last_result
+        cyl = r.cylinders if r is not None else ()
+        self.pub_joints.publish(msgs.joints_to_pose_array(nan, stamp, self.frame, JOINTS_TOPIC))
+        for pub, suffix in ((self.pub_cyl, ""), (self.pub_pred, "_predicted")):
+            pub.publish(result_markers(nan, none, cyl, None, None, False, stamp, self.frame,
+                                       joint_radius=self.p.joint_radius, suffix=suffix))
+        if self.pub_collision is not None:
+            self._publish_collision([], stamp)
+        self.last = {"node": NODE_NAME, "stamp_ns": stamp, "person": False, "event": "person_lost",
+                     "missing_joints": list(JOINT_NAMES), "present": {n: False for n in JOINT_NAMES},
+                     "silent_s": round(silent, 2), "profile": self.config.profile}
+        self.pub_status.publish(msgs.json_string(self.last))
+
+    # ------------------------------------------------------------------ diagnostics
+    def publish_diagnostics(self) -> None:
+        with self.lock:
+            lat, proc = self.window_latency, self.window_processing
+            self.window_latency, self.window_processing = [], []
+        r = self.last_result
+        stamp = self.last_stamp_ns or 0
+        values = {
+            "profile": self.config.profile, "particles": self.config.particles, "frames": self.rate.count,
+            "rate_hz": self.rate.rate(), "person": self.person,
+            "latency_ms_mean": float(np.mean(lat)) if lat else math.nan,
+            "latency_ms_max": float(np.max(lat)) if lat else math.nan,
+            "processing_ms_mean": float(np.mean(proc)) if proc else math.nan,
+            "processing_ms_max": float(np.max(proc)) if proc else math.nan,
+            "missing_joints": self.last.get("missing_joints", []),
+            "dropped_bad_messages": self.callback.dropped[0], "out_of_order": self.out_of_order,
+            "skipped_busy": self.worker.replaced, "errors": self.track_errors,
+        }
+        if r is None:
+            level, text = "warn", "no fused cloud yet"
+        elif not self.person:
+            level, text = "warn", "no person"
+        else:
+            level, text = "ok", f"tracking at {values['rate_hz']:.1f} Hz"
+        statuses = [msgs.diagnostic_status(NODE_NAME, level, text, values)]
+        if r is not None:
+            person = bool(self.last.get("person"))
+            for k, name in enumerate(self.filters):
+                joint = TRACKED_JOINTS[k]
+                ok = person and bool(r.present[joint])
+                statuses.append(msgs.diagnostic_status(
+                    f"{NODE_NAME}: {name}", "ok" if ok else "warn", "present" if ok else "missing",
+                    {"survival": float(r.survival[k]), "inner_points": int(r.inner_counts[k]), "present": ok,
+                     "joint": JOINT_NAMES[joint]}))
+        self.pub_diag.publish(msgs.diagnostic_array(statuses, stamp))
+
+    def stop(self) -> None:
+        self.worker.stop()
+
+
+make_node = TrackerNode
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(TrackerNode, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
