@@ -39,6 +39,21 @@ class Intrinsics:
         return _ray_directions(self)
 
 
+def intrinsics_from_camera_info(msg) -> "Intrinsics":
+    """Intrinsics from a sensor_msgs/CameraInfo (rclpy's or rosbags'): K, width, height, and D
+    when it is 5 long. Raises ValueError for a K that is not 9 finite numbers with positive
+    fx/fy, or an empty image size."""
+    k = np.asarray(msg.k, dtype=np.float64).reshape(-1)
+    if k.size != 9 or not np.all(np.isfinite(k)) or not (k[0] > 0 and k[4] > 0):
+        raise ValueError(f"camera_info has invalid K {k.tolist()}")
+    if int(msg.width) <= 0 or int(msg.height) <= 0:
+        raise ValueError(f"camera_info has empty size {msg.width}x{msg.height}")
+    d = tuple(float(x) for x in np.asarray(msg.d, dtype=np.float64).reshape(-1))
+    extra = {"distortion": d} if len(d) == 5 else {}
+    return Intrinsics(fx=float(k[0]), fy=float(k[4]), cx=float(k[2]), cy=float(k[5]),
+                      width=int(msg.width), height=int(msg.height), **extra)
+
+
 @lru_cache(maxsize=32)
 def _ray_directions(intr: Intrinsics) -> np.ndarray:
     uu, vv = np.meshgrid(np.arange(intr.width, dtype=np.float64), np.arange(intr.height, dtype=np.float64))

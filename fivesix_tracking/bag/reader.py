@@ -24,7 +24,7 @@ import numpy as np
 from rosbags.rosbag2 import Reader, ReaderError
 from rosbags.typesys import Stores, get_typestore
 
-from ..camera import Intrinsics
+from ..camera import Intrinsics, intrinsics_from_camera_info
 from ..pointcloud import FLOAT32, PointCloudError, unpack_xyz
 
 IMAGE = "sensor_msgs/msg/Image"
@@ -109,22 +109,12 @@ def camera_info_intrinsics(msg: Any) -> Intrinsics:
     """Intrinsics from a sensor_msgs/CameraInfo's K, width, height and D (if 5 long).
 
     Raises:
-        BagReadError: K is not 9 long or fx/fy are not positive.
+        BagReadError: K is not 9 finite numbers with positive fx/fy, or the size is empty.
     """
-    k = np.asarray(msg.k, dtype=np.float64).reshape(-1)
-    if k.size != 9 or not (k[0] > 0 and k[4] > 0):
-        raise BagReadError(f"camera_info with invalid K {k.tolist()}")
-    d = tuple(float(x) for x in np.asarray(msg.d).reshape(-1))
-    extra = {"distortion": d} if len(d) == 5 else {}
-    return Intrinsics(
-        fx=float(k[0]),
-        fy=float(k[4]),
-        cx=float(k[2]),
-        cy=float(k[5]),
-        width=int(msg.width),
-        height=int(msg.height),
-        **extra,
-    )
+    try:
+        return intrinsics_from_camera_info(msg)
+    except ValueError as e:
+        raise BagReadError(str(e)) from None
 
 
 def cloud_xyz(msg: Any, topic: str = "?") -> np.ndarray:

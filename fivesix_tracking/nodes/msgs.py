@@ -47,7 +47,7 @@ from shape_msgs.msg import SolidPrimitive
 from std_msgs.msg import Header, String
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ..camera import Intrinsics
+from ..camera import Intrinsics, intrinsics_from_camera_info
 from ..joints import JOINT_NAMES
 from ..pointcloud import (
     FLOAT32,
@@ -242,22 +242,10 @@ def camera_info_to_intrinsics(msg: CameraInfo, topic: str = "?") -> Intrinsics:
     Raises:
         MessageError: K not 9 long, fx/fy not positive, or an empty image size.
     """
-    k = np.asarray(msg.k, dtype=np.float64).reshape(-1)
-    if k.size != 9 or not (k[0] > 0 and k[4] > 0) or not np.all(np.isfinite(k)):
-        raise MessageError(f"{topic}: camera_info has invalid K {k.tolist()}")
-    if int(msg.width) <= 0 or int(msg.height) <= 0:
-        raise MessageError(f"{topic}: camera_info has empty size {msg.width}x{msg.height}")
-    d = tuple(float(x) for x in np.asarray(msg.d, dtype=np.float64).reshape(-1))
-    extra = {"distortion": d} if len(d) == 5 else {}
-    return Intrinsics(
-        fx=float(k[0]),
-        fy=float(k[4]),
-        cx=float(k[2]),
-        cy=float(k[5]),
-        width=int(msg.width),
-        height=int(msg.height),
-        **extra,
-    )
+    try:
+        return intrinsics_from_camera_info(msg)
+    except ValueError as e:
+        raise MessageError(f"{topic}: {e}") from None
 
 
 # -------------------------------------------------------------------------------- point clouds

@@ -25,13 +25,6 @@ SENSOR_TOPIC_PATTERNS: tuple[str, ...] = ("/kinect2_*/sd/*",)
 #: rclpy's sensor-data profile: best effort, keep last 5, volatile.
 SENSOR_QOS: QoSProfile = qos_profile_sensor_data
 
-#: Our outputs: reliable, keep last 10, volatile.
-RELIABLE_QOS: QoSProfile = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=10,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
 
 
 def sensor_qos(depth: int = 5) -> QoSProfile:
@@ -40,14 +33,7 @@ def sensor_qos(depth: int = 5) -> QoSProfile:
     Raises:
         ValueError: ``depth`` < 1.
     """
-    if depth < 1:
-        raise ValueError(f"QoS depth must be >= 1, got {depth}")
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST,
-        depth=depth,
-        reliability=ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.VOLATILE,
-    )
+    return _keep_last(depth, ReliabilityPolicy.BEST_EFFORT)
 
 
 def reliable_qos(depth: int = 10) -> QoSProfile:
@@ -56,14 +42,14 @@ def reliable_qos(depth: int = 10) -> QoSProfile:
     Raises:
         ValueError: ``depth`` < 1.
     """
+    return _keep_last(depth, ReliabilityPolicy.RELIABLE)
+
+
+def _keep_last(depth: int, reliability: ReliabilityPolicy) -> QoSProfile:
     if depth < 1:
         raise ValueError(f"QoS depth must be >= 1, got {depth}")
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST,
-        depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.VOLATILE,
-    )
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=reliability,
+                      durability=DurabilityPolicy.VOLATILE)
 
 
 def is_sensor_topic(topic: str) -> bool:
@@ -74,3 +60,7 @@ def is_sensor_topic(topic: str) -> bool:
 def qos_for_topic(topic: str) -> QoSProfile:
     """:data:`SENSOR_QOS` for camera topics, :data:`RELIABLE_QOS` for everything else."""
     return SENSOR_QOS if is_sensor_topic(topic) else RELIABLE_QOS
+
+
+#: Our outputs: reliable, keep last 10, volatile.
+RELIABLE_QOS: QoSProfile = reliable_qos(10)
