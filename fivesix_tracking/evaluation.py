@@ -76,17 +76,9 @@ def detect_sequence(seq, rig=None, cameras: Iterable[str] | None = None, detecti
     pipe = DetectionPipeline(cams, fps=seq.fps, detection=detection, use=cameras, singles=singles)
     gt = []
     sets = []
-    render_s = 0.0
 
     def frames():
-        nonlocal render_s
-        it = wc.frames()
-        while True:
-            t0 = time.perf_counter()
-            f = next(it, None)
-            render_s += time.perf_counter() - t0
-            if f is None:
-                return
+        for f in wc.frames():
             gt.append(f)
             if progress:
                 progress(len(gt), seq.n_frames)
@@ -97,7 +89,7 @@ def detect_sequence(seq, rig=None, cameras: Iterable[str] | None = None, detecti
     sets.extend(pipe.flush())
     body = body_config_from_dict(measured_body(wc), f"sequence {seq.name}")
     stage = pipe.times.ms()
-    stage["render"] = round(1000.0 * render_s / max(len(gt), 1), 2)
+    stage["render"] = round(1000.0 * wc.render_s / max(len(gt), 1), 2)
     return SequenceData(
         name=seq.name, groups={"subject": seq.meta.get("subject"), "action": seq.meta.get("action"),
                                "sequence": seq.name},

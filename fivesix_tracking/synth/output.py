@@ -70,19 +70,13 @@ def write_sequence(wc: Workcell, out: str | Path, *, points: bool = True, progre
     write_workcell_yaml(out / "workcell.yaml", workcell_config(wc), header=header)
     (out / "body.yaml").write_text(yaml.safe_dump(measured_body(wc), sort_keys=False))
     t0 = time.perf_counter()
-    render_s = 0.0
+    render0 = wc.render_s
     n = 0
     with SynthBagWriter(out / "bag", points=points, custom_data={"fivesix.sequence": wc.seq.name}) as bag, \
             open(out / "groundtruth.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(GT_COLUMNS)
-        it = wc.frames()
-        while True:
-            r0 = time.perf_counter()
-            f = next(it, None)
-            render_s += time.perf_counter() - r0
-            if f is None:
-                break
+        for f in wc.frames():
             for cam in f.cameras:
                 bag.write_frame(cam)
             w.writerow(gt_row(f))
@@ -93,7 +87,7 @@ def write_sequence(wc: Workcell, out: str | Path, *, points: bool = True, progre
     wall = time.perf_counter() - t0
     size = sum(p.stat().st_size for p in (out / "bag").rglob("*") if p.is_file())
     return {"sequence": wc.seq.name, "frames": n, "messages": counts, "bag_bytes": size,
-            "render_ms_per_frame": 1000.0 * render_s / max(n, 1), "wall_s": wall, "out": str(out)}
+            "render_ms_per_frame": 1000.0 * (wc.render_s - render0) / max(n, 1), "wall_s": wall, "out": str(out)}
 
 
 def read_groundtruth(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -113,8 +113,10 @@ class Workcell:
         self.tools0 = initial_tools(r)
         self._tools = [self.tools0]
         self._views = [self._make_view(c, clk, r) for c, clk in zip(self.rig, self.clocks)]
-        #: accumulated seconds per rendering stage (for bench/), and the frames they cover
+        #: accumulated seconds per rendering stage (for bench/), the whole frames' seconds, and
+        #: the frames they cover
         self.stage_s: dict[str, float] = defaultdict(float)
+        self.render_s = 0.0
         self.frames_rendered = 0
 
     def _tick(self, stage: str, t0: float) -> float:
@@ -208,6 +210,7 @@ class Workcell:
         """
         stop = self.seq.n_frames if stop is None else min(stop, self.seq.n_frames)
         for i in range(start, stop):
+            t_frame = time.perf_counter()
             r = np.random.default_rng([self.seq.seed, i])
             tools = self._tools_at(i, r)
             cams, times = [], []
@@ -218,6 +221,7 @@ class Workcell:
             t = float(np.mean(times))
             j = self.joints_at(t)
             self.frames_rendered += 1
+            self.render_s += time.perf_counter() - t_frame
             yield WorkcellFrame(i, t, EPOCH_NS + int(round(t * 1e9)), j, observed_flags(cams), cams)
 
 
