@@ -66,7 +66,8 @@ from ..set_assembler import SetAssembler
 from . import msgs
 from .qos import RELIABLE_QOS
 from .runtime import FivesixNode, Param, ParameterError, drop_bad_messages, run_node
-from .segmenter_node import RESTART_NS, LatestWorker, RateWindow, reject_unknown_parameters
+from .segmenter_node import RESTART_NS, reject_unknown_parameters
+from .workers import LatestWorker, RateWindow
 
 NODE_NAME = "fusion"
 NS_PER_S = 1_000_000_000

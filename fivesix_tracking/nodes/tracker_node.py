@@ -106,7 +106,8 @@ from ..joints import JOINT_INDEX, JOINT_NAMES, N_JOINTS, TRACKED_JOINTS
 from . import msgs
 from .qos import RELIABLE_QOS
 from .runtime import FivesixNode, Param, ParameterError, drop_bad_messages, run_node
-from .segmenter_node import RESTART_NS, LatestWorker, RateWindow, reject_unknown_parameters
+from .segmenter_node import RESTART_NS, reject_unknown_parameters
+from .workers import LatestWorker, RateWindow
 
 NODE_NAME = "tracker"
 IN_TOPIC = "/fivesix/person/points"
