@@ -21,6 +21,7 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any, Callable
 
+import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -31,6 +32,22 @@ from fivesix_tracking.nodes.qos import sensor_qos, reliable_qos, is_sensor_topic
 
 DEADLINE_S = 30.0  # generous: a loaded 2-core machine, first discovery can take seconds
 DOMAIN_ID = 1 + os.getpid() % 101
+
+
+
+# Fixtures every graph test module imports: no stale Fast DDS segments, localhost discovery,
+# a writable log folder.
+@pytest.fixture(scope="module", autouse=True)
+def _shm():
+    clean_stale_shm()
+    yield
+    clean_stale_shm()
+
+
+@pytest.fixture(autouse=True)
+def _ros_env(monkeypatch, tmp_path):
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "ros_log"))
 
 
 def graph_env(log_dir: Path, domain_id: int = DOMAIN_ID) -> dict[str, str]:

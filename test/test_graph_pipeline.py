@@ -32,13 +32,13 @@ from std_msgs.msg import String
 from visualization_msgs.msg import Marker, MarkerArray
 
 from fivesix_tracking.joints import JOINT_INDEX, JOINT_NAMES, TRACKED_JOINTS
-from fivesix_tracking.launcher import clean_stale_shm
 from fivesix_tracking.nodes import msgs
 from fivesix_tracking.nodes.qos import sensor_qos
 from fivesix_tracking.nodes.runtime import FASTDDS_PROFILE, FASTDDS_PROFILE_ENV, shipped_file
 from fivesix_tracking.tracker import build_tracker, make_config
 from fivesix_tracking.tracker.body_config import body_config_from_dict
 from fivesix_tracking.tracker.shapes import ARM_BONES
+from graph_util import _ros_env, _shm  # noqa: F401  (autouse fixtures)
 from graph_util import NodeProcess, Probe, error_lines, graph_env
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning:lark.*")
@@ -58,17 +58,6 @@ DEADLINE = 45.0
 BONE = 0.27  # the seed profile's bone lengths (config/workcell.yaml)
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _shm():
-    clean_stale_shm()
-    yield
-    clean_stale_shm()
-
-
-@pytest.fixture(autouse=True)
-def _ros_env(monkeypatch, tmp_path):
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "ros_log"))
 
 
 def params_doc() -> dict:

@@ -15,10 +15,10 @@ from rosgraph_msgs.msg import Clock
 import rclpy
 from fivesix_tracking.bag.reader import SynthBagReader
 from fivesix_tracking.cli import main as cli_main
-from fivesix_tracking.launcher import clean_stale_shm
 from fivesix_tracking.nodes import msgs
 from fivesix_tracking.nodes.player_node import PlayerNode, message_class
 from fivesix_tracking.nodes.runtime import ParameterError
+from graph_util import _ros_env, _shm  # noqa: F401  (autouse fixtures)
 from graph_util import DEADLINE_S, DOMAIN_ID, NodeProcess, Probe, error_lines, graph_env
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning:lark.*")
@@ -27,17 +27,6 @@ PLAYER = "fivesix_tracking.nodes.player_node"
 CLOCK_RATE = 20.0
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _shm():
-    clean_stale_shm()
-    yield
-    clean_stale_shm()
-
-
-@pytest.fixture(autouse=True)
-def _ros_env(monkeypatch, tmp_path):
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "ros_log"))
 
 
 @pytest.fixture(scope="module")

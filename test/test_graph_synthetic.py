@@ -22,6 +22,7 @@ from fivesix_tracking.launcher import NODES, clean_stale_shm
 from fivesix_tracking.nodes import msgs
 from fivesix_tracking.synth.dataset import sequence
 from fivesix_tracking.synth.timing import EPOCH_NS
+from graph_util import _ros_env, _shm  # noqa: F401  (autouse fixtures)
 from graph_util import DOMAIN_ID, NodeProcess, Probe, error_lines, graph_env
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning:lark.*")
@@ -32,17 +33,6 @@ FRAMES = 3
 REPO = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _shm():
-    clean_stale_shm()
-    yield
-    clean_stale_shm()
-
-
-@pytest.fixture(autouse=True)
-def _ros_env(monkeypatch, tmp_path):
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "ros_log"))
 
 
 def diag_values(arr: DiagnosticArray) -> dict[str, str]:
