@@ -87,28 +87,27 @@ def true_surface_points(labels: np.ndarray, depth: np.ndarray, intrinsics, T_wor
     return apply(np.asarray(T_world_cam_true, dtype=np.float64), pts.astype(np.float64)).astype(np.float32)
 
 
+def _share_near(points: np.ndarray, reference: np.ndarray, tol: float) -> float:
+    """Share of ``points`` with a ``reference`` point within ``tol`` metres (nan if no points,
+    0 if no reference)."""
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    reference = np.asarray(reference, dtype=np.float64).reshape(-1, 3)
+    if len(points) == 0:
+        return float("nan")
+    if len(reference) == 0:
+        return 0.0
+    d, _ = cKDTree(reference).query(points, k=1, distance_upper_bound=tol * 1.0001)
+    return float(np.mean(d <= tol))
+
+
 def fused_within(fused: np.ndarray, truth: np.ndarray, tol: float = 0.03) -> float:
     """Share of ``fused`` points with a ``truth`` point within ``tol`` metres (nan if no fused)."""
-    fused = np.asarray(fused, dtype=np.float64).reshape(-1, 3)
-    truth = np.asarray(truth, dtype=np.float64).reshape(-1, 3)
-    if len(fused) == 0:
-        return float("nan")
-    if len(truth) == 0:
-        return 0.0
-    d, _ = cKDTree(truth).query(fused, k=1, distance_upper_bound=tol * 1.0001)
-    return float(np.mean(d <= tol))
+    return _share_near(fused, truth, tol)
 
 
 def surface_coverage(truth: np.ndarray, fused: np.ndarray, tol: float = 0.02) -> float:
     """Share of ``truth`` points with a ``fused`` point within ``tol`` metres (nan if no truth)."""
-    truth = np.asarray(truth, dtype=np.float64).reshape(-1, 3)
-    fused = np.asarray(fused, dtype=np.float64).reshape(-1, 3)
-    if len(truth) == 0:
-        return float("nan")
-    if len(fused) == 0:
-        return 0.0
-    d, _ = cKDTree(fused).query(truth, k=1, distance_upper_bound=tol * 1.0001)
-    return float(np.mean(d <= tol))
+    return _share_near(truth, fused, tol)
 
 
 def score_frame(cameras: Sequence, masks: Mapping[str, np.ndarray], fused: np.ndarray,
