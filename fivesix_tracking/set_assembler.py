@@ -67,9 +67,10 @@ class SetAssembler:
         if target is None:
             target = CameraSet(stamp_ns)
             self._pending.append(target)
-            self._pending.sort(key=lambda s: s.anchor_ns)
         target.members[camera] = (stamp_ns, msg)
         target.anchor_ns = min(target.anchor_ns, stamp_ns)
+        # an earlier member can move a set's anchor before another pending set's: keep stamp order
+        self._pending.sort(key=lambda s: s.anchor_ns)
         return self._emit(stamp_ns)
 
     def flush(self) -> list[CameraSet]:

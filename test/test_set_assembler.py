@@ -46,6 +46,14 @@ def test_unknown_camera_and_bad_config():
         a.add("k9", 0, None)
 
 
+def test_an_earlier_member_reorders_pending_sets():
+    # found by hypothesis: k2 at 0 joins the set anchored at 1 ms and moves it first
+    a = SetAssembler(CAMS, slop_ns=50 * MS, timeout_ns=100 * MS)
+    sets = feed(a, [("k1", 1 * MS), ("k1", 1 * MS), ("k2", 1 * MS), ("k2", 0)])
+    anchors = [s.anchor_ns for s in sets]
+    assert anchors == sorted(anchors)
+
+
 def test_late_message_is_dropped_not_reordered():
     a = SetAssembler(CAMS, slop_ns=100 * MS, timeout_ns=0)
     sets = feed(a, [(c, 1000 * MS) for c in CAMS] + [("k1", 900 * MS)])
