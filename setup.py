@@ -7,14 +7,17 @@ package_name = "fivesix_tracking"
 setup(
     name=package_name,
     version="0.1.0",
-    packages=find_packages(exclude=["test", "test.*"]),
+    # fivesix_tracking/data holds no Python (kinect2_calib.yaml only): listed as a package of its
+    # own, or setuptools installs it only through a deprecated fallback (a warning on every
+    # colcon build, and "likely to change in future versions").
+    packages=find_packages(exclude=["test", "test.*"]) + [package_name + ".data"],
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob("config/*")),
         ("share/" + package_name + "/launch", glob("launch/*.py")),
     ],
-    package_data={"fivesix_tracking": ["data/*.yaml"]},
+    package_data={package_name + ".data": ["*.yaml"]},
     include_package_data=True,
     install_requires=["setuptools", "numpy", "scipy", "numba", "pyyaml", "rosbags"],
     extras_require={"plots": ["matplotlib"]},
