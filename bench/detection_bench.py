@@ -4,11 +4,14 @@
 
 Frames are rendered first (not timed), then each stage runs on them; medians and p90 over the
 frames, per camera, after one warm-up frame (numba compile / cache load). Targets (issue 3):
-segmentation under 8 ms a 512x424 frame, fusion of four clouds under 8 ms.
+segmentation under 8 ms a 512x424 frame, fusion of four clouds under 8 ms. Each figure is
+given as wall time and as the process's CPU time (all its threads) (``*_cpu_ms``): on a shared machine the wall
+time also counts the time the thread waited for a core.
 """
 
 import argparse
 import json
+import os
 import time
 
 import numpy as np
@@ -33,20 +36,23 @@ def main() -> None:
     segs = {c.name: PersonSegmenter(None, c.intrinsics, mode, T_world_cam=ext[c.name], camera=c.name) for c in wc.rig}
     fusion = CloudFusion(ext, FusionConfig())
     seg_ms = {c.name: [] for c in wc.rig}
-    fuse_ms, n_points = [], []
+    seg_cpu = {c.name: [] for c in wc.rig}
+    fuse_ms, fuse_cpu, n_points = [], [], []
     for i, f in enumerate(frames):
         clouds = {}
         for cam in f.cameras:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             r = segs[cam.camera].segment(cam.depth, cam.color)
-            dt = time.perf_counter() - t0
+            dt, dc = time.perf_counter() - t0, time.process_time() - c0
             if i > 0:
                 seg_ms[cam.camera].append(1000 * dt)
+                seg_cpu[cam.camera].append(1000 * dc)
             clouds[cam.camera] = r.points_cam
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fused = fusion.fuse(clouds)
         if i > 0:
             fuse_ms.append(1000 * (time.perf_counter() - t0))
+            fuse_cpu.append(1000 * (time.process_time() - c0))
             n_points.append(sum(len(c) for c in clouds.values()))
 
     def stats(x):
@@ -54,8 +60,10 @@ def main() -> None:
 
     print(json.dumps({
         "benchmark": "detection", "sequence": seq.name, "mode": mode, "frames": len(frames) - 1,
+        "load_average_1min": round(os.getloadavg()[0], 2),
         "segment_ms_per_camera_frame": {k: stats(v) for k, v in seg_ms.items()},
-        "fuse_ms_per_set": stats(fuse_ms), "points_into_fusion_median": int(np.median(n_points)),
+        "segment_cpu_ms_per_camera_frame": {k: stats(v) for k, v in seg_cpu.items()},
+        "fuse_ms_per_set": stats(fuse_ms), "fuse_cpu_ms_per_set": stats(fuse_cpu), "points_into_fusion_median": int(np.median(n_points)),
         "points_out_of_fusion_last": int(len(fused.points)), "targets_ms": {"segment": 8, "fuse": 8},
     }, indent=1))
 

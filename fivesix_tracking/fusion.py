@@ -434,14 +434,16 @@ def statistical_outlier_filter(points: np.ndarray, k: int = 4, std_ratio: float 
 
 
 @njit(cache=True)
-def _voxel_accumulate(p, R, t, inv, tkeys, acc, occupied, limit):
-    """Transform (R, t) the points of ``p`` and add them to the voxel hash (``tkeys``; ``acc``
-    rows: x, y, z sums and count). NaN/inf rows are skipped; consecutive points in one voxel
-    (raster order) reuse the last slot. Stops when more than ``limit`` slots are in use.
-    Returns (points added, slots in use, finished)."""
+def _voxel_accumulate(p, R, t, inv, tkeys, tidx, acc, slots, occupied):
+    """Transform (R, t) the points of ``p`` and add them to the voxel hash: ``tkeys`` (open
+    addressing, ``_EMPTY`` = free) maps a voxel key to its row ``tidx`` of ``acc`` (x, y, z sums
+    and count, rows in first-seen order; ``slots[row]`` is its table slot). NaN/inf rows are
+    skipped; consecutive points in one voxel (raster order) reuse the last row. Stops when
+    ``acc`` is full. Returns (points added, rows in use, finished)."""
     mask = tkeys.shape[0] - 1
+    limit = acc.shape[0]
     last_key = _EMPTY
-    last_slot = -1
+    last_row = -1
     added = 0
     for i in range(p.shape[0]):
         x0 = p[i, 0]
@@ -454,7 +456,7 @@ def _voxel_accumulate(p, R, t, inv, tkeys, acc, occupied, limit):
         z = R[2, 0] * x0 + R[2, 1] * y0 + R[2, 2] * z0 + t[2]
         k = _cell_key(int(math.floor(x * inv)), int(math.floor(y * inv)), int(math.floor(z * inv)))
         if k == last_key:
-            s = last_slot
+            v = last_row
         else:
             s = _hash(k, mask)
             while tkeys[s] != _EMPTY and tkeys[s] != k:
@@ -463,55 +465,85 @@ def _voxel_accumulate(p, R, t, inv, tkeys, acc, occupied, limit):
                 if occupied >= limit:
                     return added, occupied, False
                 tkeys[s] = k
+                tidx[s] = occupied
+                slots[occupied] = s
+                v = occupied
                 occupied += 1
+            else:
+                v = tidx[s]
             last_key = k
-            last_slot = s
-        acc[s, 0] += x
-        acc[s, 1] += y
-        acc[s, 2] += z
-        acc[s, 3] += 1.0
+            last_row = v
+        acc[v, 0] += x
+        acc[v, 1] += y
+        acc[v, 2] += z
+        acc[v, 3] += 1.0
         added += 1
     return added, occupied, True
 
 
 @njit(cache=True)
-def _voxel_extract(acc, n):
-    out = np.empty((n, 3), dtype=np.float32)
-    v = 0
-    for s in range(acc.shape[0]):
-        c = acc[s, 3]
-        if c > 0:
-            out[v, 0] = acc[s, 0] / c
-            out[v, 1] = acc[s, 1] / c
-            out[v, 2] = acc[s, 2] / c
-            v += 1
-    return out
+def _voxel_extract(acc, slots, tkeys, n, out):
+    """The centroids of rows 0..n-1 into ``out`` (when given: ``out.shape[0] == n``); the rows
+    and their table slots are cleared for the next use."""
+    for v in range(n):
+        c = acc[v, 3]
+        if out.shape[0] == n:
+            out[v, 0] = acc[v, 0] / c
+            out[v, 1] = acc[v, 1] / c
+            out[v, 2] = acc[v, 2] / c
+        acc[v, 0] = 0.0
+        acc[v, 1] = 0.0
+        acc[v, 2] = 0.0
+        acc[v, 3] = 0.0
+        tkeys[slots[v]] = _EMPTY
 
 
 _I3 = np.eye(3, dtype=np.float64)
 _Z3 = np.zeros(3, dtype=np.float64)
 
 
-def _voxelise(items, voxel_m: float):
-    """items: [(name, (N, 3) points, R, t)]. A hash table sized for half the points first (a
-    1-1.5 cm grid holds a third to a sixth of them), doubled and redone if it fills."""
-    total = sum(len(p) for _, p, _, _ in items)
-    size = 1024
-    while size < total:
-        size *= 2
-    inv = 1.0 / float(voxel_m)
-    while True:
-        tkeys = np.full(size, _EMPTY, dtype=np.int64)
-        acc = np.zeros((size, 4), dtype=np.float64)
-        occupied, counts, ok = 0, {}, True
-        for name, p, R, t in items:
-            added, occupied, ok = _voxel_accumulate(p, R, t, inv, tkeys, acc, occupied, size // 2)
-            if not ok:
-                break
-            counts[name] = int(added)
-        if ok:
-            return _voxel_extract(acc, occupied), counts
-        size *= 4
+class VoxelTable:
+    """The hash table and accumulators of the voxel grid, kept between frames (allocating and
+    zeroing them per frame cost as much as the hashing) and cleared row by row after each use.
+    Centroids come out in first-seen order (deterministic for a given input). Not thread-safe:
+    one per fusion instance."""
+
+    def __init__(self, rows: int = 1024) -> None:
+        self._alloc(max(256, int(rows)))
+
+    def _alloc(self, rows: int) -> None:
+        size = 1
+        while size < 2 * rows:  # load factor at most one half
+            size *= 2
+        self.tkeys = np.full(size, _EMPTY, dtype=np.int64)
+        self.tidx = np.zeros(size, dtype=np.int64)
+        self.acc = np.zeros((rows, 4), dtype=np.float64)
+        self.slots = np.zeros(rows, dtype=np.int64)
+
+    def voxelise(self, items, voxel_m: float):
+        """items: [(name, (N, 3) points, R, t)] -> (centroids (M, 3) float32, per-item counts).
+        A 1-1.5 cm grid holds a third to a sixth of a person cloud's points: the table grows
+        (4x, and the frame is redone) only when a cloud has more voxels than it holds."""
+        inv = 1.0 / float(voxel_m)
+        while True:
+            occupied, counts, ok = 0, {}, True
+            for name, p, R, t in items:
+                added, occupied, ok = _voxel_accumulate(p, R, t, inv, self.tkeys, self.tidx, self.acc, self.slots,
+                                                        occupied)
+                if not ok:
+                    break
+                counts[name] = int(added)
+            out = np.empty((occupied if ok else 0, 3), dtype=np.float32)
+            _voxel_extract(self.acc, self.slots, self.tkeys, occupied, out)
+            if ok:
+                return out, counts
+            self._alloc(4 * self.acc.shape[0])
+
+
+def _voxelise(items, voxel_m: float, table: VoxelTable | None = None):
+    if table is None:
+        table = VoxelTable(sum(len(p) for _, p, _, _ in items) // 4)
+    return table.voxelise(items, voxel_m)
 
 
 def voxel_grid(points: np.ndarray, voxel_m: float) -> np.ndarray:
@@ -522,21 +554,30 @@ def voxel_grid(points: np.ndarray, voxel_m: float) -> np.ndarray:
     return _voxelise([("", np.ascontiguousarray(p), _I3, _Z3)], voxel_m)[0]
 
 
-def merge_voxel(clouds: Mapping[str, Any], transforms: Mapping[str, np.ndarray], voxel_m: float):
+def merge_voxel(clouds: Mapping[str, Any], transforms: Mapping[str, np.ndarray], voxel_m: float,
+                table: VoxelTable | None = None):
     """merge_clouds and voxel_grid in one pass (no merged copy). Returns (centroids, per-camera
-    counts of points added)."""
-    items = []
-    for name, pts in clouds.items():
-        p = _as_cloud(pts, str(name))
-        if len(p) == 0:
-            continue
+    counts of points added). ``table``: a VoxelTable to reuse (a fusion instance keeps one)."""
+    rt = {}
+    for name in clouds:
         if name not in transforms:
             raise FusionError(f"{name}: no extrinsics for this camera")
         T = check_transform(transforms[name], str(name))
-        items.append((name, np.ascontiguousarray(p), np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3])))
+        rt[name] = (np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]))
+    return _merge_voxel_rt(clouds, rt, voxel_m, table)
+
+
+def _merge_voxel_rt(clouds: Mapping[str, Any], rt: Mapping[str, tuple], voxel_m: float, table: VoxelTable | None):
+    """merge_voxel with the transforms already checked and split into contiguous (R, t)."""
+    items = []
+    for name, pts in clouds.items():
+        p = _as_cloud(pts, str(name))
+        if len(p):
+            R, t = rt[name]
+            items.append((name, p if p.flags.c_contiguous else np.ascontiguousarray(p), R, t))
     if not items:
         return np.zeros((0, 3), np.float32), {}
-    return _voxelise(items, voxel_m)
+    return _voxelise(items, voxel_m, table)
 
 
 # -- config and the per-frame call ---------------------------------------------------------------
@@ -611,6 +652,8 @@ class CloudFusion:
             raise FusionError(f"at most {MAX_CAMERAS} cameras, got {len(transforms)}")
         self.transforms = {k: check_transform(T, str(k)) for k, T in transforms.items()}
         self.config = config
+        self._voxels = VoxelTable()
+        self._rt = {k: (np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3])) for k, T in self.transforms.items()}
 
     def fuse(self, clouds: Mapping[str, Any]) -> FusedCloud:
         for name in clouds:
@@ -620,7 +663,7 @@ class CloudFusion:
         if c.voxel_size_m > 0 and c.voxel_first:
             if len(clouds) > MAX_CAMERAS:
                 raise FusionError(f"at most {MAX_CAMERAS} cameras can be merged, got {len(clouds)}")
-            pts, counts = merge_voxel(clouds, self.transforms, c.voxel_size_m)
+            pts, counts = _merge_voxel_rt(clouds, self._rt, c.voxel_size_m, self._voxels)
         else:
             pts, counts = merge_clouds(clouds, self.transforms, return_counts=True)
         n = sum(counts.values())

@@ -5,6 +5,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from fivesix_tracking.camera import Intrinsics
 from fivesix_tracking.detection.colour import (SeedGate, clean, close, colour_seeds, coloured_row_span, hsv_masks,
@@ -122,3 +124,37 @@ def test_depth_split_and_zone_gate():
     img2[10:50, 38:42] = GREY
     joined = colour_seeds(img2, cfg, depth2, _rays(intr))
     assert joined.gown[10:50, 10:37].all() and joined.gown[5:55, 43:75].all()
+
+
+def _reference_depth_cut(mask, depth, ox, oy, step):
+    """The depth split's cut, literally: a mask pixel stays if it has depth and no 8-neighbour
+    (inside the mask, with depth) across a jump of ``step`` or more."""
+    h, w = mask.shape
+    H, W = depth.shape
+    d = np.zeros((h + 2, w + 2), np.int64)
+    for y in range(h):
+        for x in range(w):
+            if mask[y, x] and 0 <= y + oy < H and 0 <= x + ox < W:
+                d[y + 1, x + 1] = depth[y + oy, x + ox]
+    cut = np.zeros((h, w), np.uint8)
+    for y in range(h):
+        for x in range(w):
+            dv = d[y + 1, x + 1]
+            nb = d[y:y + 3, x:x + 3]
+            if mask[y, x] and dv != 0 and not ((nb != 0) & (np.abs(nb - dv) >= step)).any():
+                cut[y, x] = 255
+    todo = np.flatnonzero((mask != 0) & (cut == 0)).astype(np.int32)
+    return d, cut, todo
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 2 ** 32 - 1), st.integers(-4, 4), st.integers(-4, 4))
+def test_depth_cut_matches_the_reference(seed, ox, oy):
+    from fivesix_tracking.detection.colour import _depth_cut
+
+    rng = np.random.default_rng(seed)
+    depth = rng.choice([0, 900, 950, 1000, 1200, 2000], size=(14, 17)).astype(np.uint16)
+    mask = (rng.random((9, 11)) < 0.6).astype(np.uint8) * 255
+    got = _depth_cut(mask, depth, ox, oy, 100.0)
+    want = _reference_depth_cut(mask, depth, ox, oy, 100)
+    assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1]) and np.array_equal(got[2], want[2])

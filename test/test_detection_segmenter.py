@@ -81,6 +81,13 @@ def test_mask_to_points_matches_deproject_and_filters():
     assert in_box(np.array([[0.0, 0, 0], [1.5, 0, 0]], np.float32), T, ((0.5, 2), (-1, 1), (-1, 1))).tolist() == [True, False]
     out = filter_points(cloud, PointsConfig(max_distance_from_centre_m=1.0, workcell_box=None))
     assert len(out) == 200
+    # the workcell box inside the deprojection keeps exactly what filter_points' box keeps
+    Tc = look_at((0.3, -0.2, 2.0), (0.0, 0.1, 0.0))
+    box = ((-0.5, 0.8), (-1.0, 0.6), (0.3, 1.2))
+    boxed = mask_to_points(mask, depth, INTR, 500, 4500, Tc, box)
+    want = filter_points(pts, PointsConfig(max_distance_from_centre_m=0.0, workcell_box=box), Tc)
+    assert 0 < len(boxed) < len(pts)
+    np.testing.assert_array_equal(boxed, want)
     with pytest.raises(DetectionError, match="camera_info"):
         mask_to_points(mask, depth, Intrinsics(70, 70, 40, 30, 81, 60))
 

@@ -317,8 +317,9 @@ def select_blobs(labels: np.ndarray, n: int, depth: np.ndarray, origin: tuple[in
 @njit(cache=True)
 def _depth_cut(mask, depth, ox, oy, step):
     """The sub-image's depth (int32, one pixel of zero border; 0 off the image and outside the
-    mask) and the mask without its pixels that have no depth or a neighbour across a depth jump
-    of ``step`` or more (branch-free: the data make branches unpredictable)."""
+    mask), the mask without its pixels that have no depth or a neighbour across a depth jump of
+    ``step`` or more, and those left-out mask pixels (flat indices, raster order). Pixels
+    outside the mask are skipped: a mask's bounding box is mostly empty."""
     h, w = mask.shape
     H, W = depth.shape
     d = np.zeros((h + 2, w + 2), dtype=np.int32)
@@ -326,25 +327,28 @@ def _depth_cut(mask, depth, ox, oy, step):
     xa, xb = max(0, -ox), min(w, W - ox)
     for y in range(ya, yb):
         for x in range(xa, xb):
-            d[y + 1, x + 1] = np.int32(depth[y + oy, x + ox]) * np.int32(mask[y, x] != 0)
-    cut = np.empty((h, w), dtype=np.uint8)
+            if mask[y, x] != 0:
+                d[y + 1, x + 1] = np.int32(depth[y + oy, x + ox])
+    cut = np.zeros((h, w), dtype=np.uint8)
     istep = np.int32(step)
-    for y in range(h):
-        for x in range(w):
-            dv = d[y + 1, x + 1]
-            bad = 0
-            for ny in range(y, y + 3):
-                for nx in range(x, x + 3):
-                    dn = d[ny, nx]
-                    bad |= (dn != 0) & (abs(dn - dv) >= istep)
-            cut[y, x] = np.uint8(255) * np.uint8((dv != 0) & (bad == 0))
     todo = np.empty(h * w, dtype=np.int32)  # mask pixels left out (few): reattached afterwards
     nt = 0
     for y in range(h):
         for x in range(w):
-            if mask[y, x] != 0 and cut[y, x] == 0:
+            if mask[y, x] == 0:
+                continue
+            dv = d[y + 1, x + 1]
+            bad = dv == 0
+            if not bad:
+                for ny in range(y, y + 3):  # branch-free inside: the jumps are unpredictable
+                    for nx in range(x, x + 3):
+                        dn = d[ny, nx]
+                        bad |= (dn != 0) & (abs(dn - dv) >= istep)
+            if bad:
                 todo[nt] = y * w + x
                 nt += 1
+            else:
+                cut[y, x] = 255
     return d, cut, todo[:nt]
 
 

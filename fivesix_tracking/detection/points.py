@@ -29,25 +29,30 @@ def _rays(intr: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
 
 
 @njit(cache=True)
-def _deproject_mask(mask, depth, ru, rv, dmin, dmax, y0, y1, x0, x1):
-    n = 0
-    for y in range(y0, y1):
-        for x in range(x0, x1):
-            d = depth[y, x]
-            if mask[y, x] != 0 and d >= dmin and d <= dmax and d != 0:
-                n += 1
-    out = np.empty((n, 3), dtype=np.float32)
+def _deproject_mask(mask, depth, ru, rv, dmin, dmax, y0, y1, x0, x1, R, t, b, use_box):
+    """The mask's pixels with depth in [dmin, dmax] as camera-frame points; with ``use_box``
+    only those whose workcell point (R, t: camera -> workcell) is inside the box ``b``
+    (x0, x1, y0, y1, z0, z1). One pass into a buffer of the bounding box's size."""
+    out = np.empty(((y1 - y0) * (x1 - x0), 3), dtype=np.float32)
     i = 0
     for y in range(y0, y1):
         for x in range(x0, x1):
             d = depth[y, x]
             if mask[y, x] != 0 and d >= dmin and d <= dmax and d != 0:
                 z = np.float32(d) * np.float32(0.001)
-                out[i, 0] = ru[x] * z
-                out[i, 1] = rv[y] * z
+                px = ru[x] * z
+                py = rv[y] * z
+                if use_box:
+                    wx = R[0, 0] * px + R[0, 1] * py + R[0, 2] * z + t[0]
+                    wy = R[1, 0] * px + R[1, 1] * py + R[1, 2] * z + t[1]
+                    wz = R[2, 0] * px + R[2, 1] * py + R[2, 2] * z + t[2]
+                    if not (b[0] <= wx <= b[1] and b[2] <= wy <= b[3] and b[4] <= wz <= b[5]):
+                        continue
+                out[i, 0] = px
+                out[i, 1] = py
                 out[i, 2] = z
                 i += 1
-    return out
+    return out[:i].copy()
 
 
 def check_intrinsics(intr: Intrinsics, shape: tuple[int, int]) -> None:
@@ -58,8 +63,10 @@ def check_intrinsics(intr: Intrinsics, shape: tuple[int, int]) -> None:
 
 
 def mask_to_points(mask: np.ndarray, depth: np.ndarray, intr: Intrinsics, min_depth_mm: int = 1,
-                   max_depth_mm: int = 65535) -> np.ndarray:
-    """(N, 3) float32 camera-frame points (m) of the mask's pixels with depth in range."""
+                   max_depth_mm: int = 65535, T_world_cam: np.ndarray | None = None, box=None) -> np.ndarray:
+    """(N, 3) float32 camera-frame points (m) of the mask's pixels with depth in range; with
+    ``T_world_cam`` and a workcell-frame ``box`` ((x0,x1),(y0,y1),(z0,z1)) only those inside it
+    (in the same pass: what :func:`filter_points` does first)."""
     if not isinstance(depth, np.ndarray) or depth.ndim != 2 or depth.dtype != np.uint16:
         raise DetectionError(f"depth must be an (H, W) uint16 array, got {getattr(depth, 'dtype', type(depth))} "
                              f"{getattr(depth, 'shape', '')}")
@@ -72,8 +79,20 @@ def mask_to_points(mask: np.ndarray, depth: np.ndarray, intr: Intrinsics, min_de
     mask = np.ascontiguousarray(mask)
     ru, rv = _rays(intr)
     x, y, w, h = cv2.boundingRect(mask)
+    R, t, b, use = _box_args(T_world_cam, box)
     return _deproject_mask(mask, np.ascontiguousarray(depth), ru, rv, int(min_depth_mm), int(max_depth_mm),
-                           y, y + h, x, x + w)
+                           y, y + h, x, x + w, R, t, b, use)
+
+
+_NO_BOX = (np.eye(3), np.zeros(3), np.zeros(6), False)
+
+
+def _box_args(T_world_cam, box):
+    if box is None or T_world_cam is None:
+        return _NO_BOX
+    T = np.asarray(T_world_cam, dtype=np.float64)
+    b = np.array([v for pair in box for v in pair], dtype=np.float64)
+    return np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]), b, True
 
 
 def organised_to_points(mask: np.ndarray, cloud: np.ndarray, min_z_m: float = 1e-6,
@@ -171,9 +190,8 @@ def filter_points(points_cam: np.ndarray, cfg: PointsConfig, T_world_cam: np.nda
     distance from the robust centre."""
     p = np.ascontiguousarray(points_cam, dtype=np.float32)
     if cfg.workcell_box is not None and T_world_cam is not None and len(p):
-        T = np.asarray(T_world_cam, dtype=np.float64)
-        b = np.array([v for pair in cfg.workcell_box for v in pair], dtype=np.float64)
-        p = _compact(p, _box_keep(p, np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]), b))
+        R, t, b, _ = _box_args(T_world_cam, cfg.workcell_box)
+        p = _compact(p, _box_keep(p, R, t, b))
     if cfg.max_distance_from_centre_m > 0 and len(p):
         p = _compact(p, near_centre(p, cfg.max_distance_from_centre_m))
     return p

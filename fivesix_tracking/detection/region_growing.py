@@ -66,13 +66,23 @@ def _grow_kernel(depth, seed, exclude, limit, use_limit, step, offs, max_iter, b
     its direction (0 = the thesis). Returns (iterations, saturated, bounding box of the grown
     pixels as y0, y1, x0, x1)."""
     H, W = depth.shape
-    visited = np.zeros((H, W), dtype=np.uint8)
+    # closed[y + 1, x + 1]: visited, excluded or (the one-pixel border) off the image: one load
+    # per neighbour tells whether it can be entered or looked through
+    closed = np.zeros((H + 2, W + 2), dtype=np.uint8)
+    closed[0, :] = 1
+    closed[H + 1, :] = 1
+    closed[:, 0] = 1
+    closed[:, W + 1] = 1
+    for y in range(H):
+        for x in range(W):
+            if exclude[y, x] != 0:
+                closed[y + 1, x + 1] = 1
     queue = np.empty(H * W, dtype=np.int32)
     tail = 0
     for y in range(y0, y1):
         for x in range(x0, x1):
             if seed[y, x] != 0:
-                visited[y, x] = 1
+                closed[y + 1, x + 1] = 1
     for y in range(y0, y1):
         for x in range(x0, x1):
             if seed[y, x] == 0:
@@ -106,7 +116,7 @@ def _grow_kernel(depth, seed, exclude, limit, use_limit, step, offs, max_iter, b
             for _ in range(bridge + 1):  # through holes (no depth), up to ``bridge`` of them
                 ny += offs[k, 0]
                 nx += offs[k, 1]
-                if ny < 0 or ny >= H or nx < 0 or nx >= W or visited[ny, nx] != 0 or exclude[ny, nx] != 0:
+                if ny < -1 or ny > H or nx < -1 or nx > W or closed[ny + 1, nx + 1] != 0:
                     dn = -1
                     break
                 dn = np.int64(depth[ny, nx])
@@ -117,7 +127,7 @@ def _grow_kernel(depth, seed, exclude, limit, use_limit, step, offs, max_iter, b
             if use_zone and not _in_zone(zrays, zorg, zbox, ny, nx, dn):
                 continue
             if abs(ds - dn) < step:
-                visited[ny, nx] = 1
+                closed[ny + 1, nx + 1] = 1
                 grown[ny, nx] = 255
                 queue[tail] = ny * W + nx
                 tail += 1

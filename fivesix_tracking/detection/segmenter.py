@@ -180,8 +180,11 @@ class PersonSegmenter:
         pc = self.config.points
         if organised is not None:
             pts = organised_to_points(mask, organised, pc.min_depth_mm * 1e-3, pc.max_depth_mm * 1e-3)
-        else:
-            pts = mask_to_points(mask, depth, self.intrinsics, pc.min_depth_mm, pc.max_depth_mm)
+            if filter_far:
+                pts = filter_points(pts, pc, self.T_world_cam)
+            return pts
+        box = pc.workcell_box if filter_far else None  # the box test inside the deprojection
+        pts = mask_to_points(mask, depth, self.intrinsics, pc.min_depth_mm, pc.max_depth_mm, self.T_world_cam, box)
         if filter_far:
-            pts = filter_points(pts, pc, self.T_world_cam)
+            pts = filter_points(pts, pc, None)  # the distance from the centre (the box is done)
         return pts
