@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy import stats
 
 from fivesix_tracking.tracker.kinematics import JointLimits
@@ -147,3 +149,20 @@ def test_reflect_into():
     lo, hi = np.array([0.0, -1.0]), np.array([1.0, 1.0])
     x = np.array([[1.2, -1.5], [-0.3, 3.5], [0.5, 0.0], [2.5, 5.0]])
     assert np.allclose(reflect_into(x, lo, hi), [[0.8, -0.5], [0.3, -0.5], [0.5, 0.0], [0.5, 1.0]])
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.integers(0, 2 ** 32 - 1), st.integers(1, 300))
+def test_kernels_match_their_numpy_references(seed, m):
+    from fivesix_tracking.tracker.motion import reflect_into_reference
+    from fivesix_tracking.tracker.particle_filter import systematic_resample_reference
+
+    rng = np.random.default_rng(seed)
+    w = rng.random(m) * (rng.random(m) < 0.7)
+    w[rng.integers(m)] += 1e-3  # not all zero
+    a, b = np.random.default_rng(seed), np.random.default_rng(seed)
+    assert np.array_equal(systematic_resample(w, a), systematic_resample_reference(w, b))
+    lo = rng.uniform(-2, 0, 2)
+    hi = lo + rng.uniform(0, 3, 2) * (rng.random(2) < 0.9)  # sometimes a zero-width range
+    x = rng.normal(0, 4, (m, 2))
+    assert np.array_equal(reflect_into(x, lo, hi), reflect_into_reference(x, lo, hi))

@@ -263,6 +263,9 @@ def test_torso_exclusion_rejects_bones_through_the_torso():
     out = sh + np.array([[0.27, 0.0, 0.0]])  # straight ahead
     down = sh + np.array([[0.0, 0.0, -0.27]])  # hanging by the side
     assert list(ex.feasible(sh, np.concatenate([into, out, down]))) == [False, True, True]
+    bones = sh + np.random.default_rng(3).normal(0, 0.25, (500, 3))  # the kernel against numpy
+    assert np.array_equal(ex.feasible(sh, bones), ex.feasible_reference(sh, bones))
+    assert 50 < (~ex.feasible(sh, bones)).sum() < 450
     assert np.allclose(torso_box(BODY, margin=-0.05).half_extents[1], 0.14)
     # the tracker with the constraint still follows the arms
     out_ = track(build_tracker(BODY, c), 20, np.random.default_rng(0))

@@ -36,6 +36,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from .body_config import BodyConfig
 from ..joints import (
@@ -200,7 +201,37 @@ class TorsoExclusion(Constraint):
         self.fractions = np.asarray(fractions, dtype=float)
 
     def feasible(self, parent: np.ndarray, child: np.ndarray) -> np.ndarray:
+        child = np.ascontiguousarray(np.atleast_2d(np.asarray(child, dtype=np.float64)))
+        parent = np.ascontiguousarray(np.broadcast_to(np.asarray(parent, dtype=np.float64), child.shape))
+        b = self.box
+        return _outside_box(parent, child, self.fractions, np.asarray(b.centre, dtype=np.float64),
+                            np.ascontiguousarray(b.axes, dtype=np.float64), np.asarray(b.half_extents, dtype=np.float64))
+
+    def feasible_reference(self, parent: np.ndarray, child: np.ndarray) -> np.ndarray:
+        """:meth:`feasible` in numpy (the reference for the kernel's test)."""
         child = np.atleast_2d(np.asarray(child, dtype=float))
         parent = np.broadcast_to(np.asarray(parent, dtype=float), child.shape)
         pts = parent[:, None, :] + self.fractions[None, :, None] * (child - parent)[:, None, :]
         return ~self.box.contains(pts).any(axis=1)
+
+
+@njit(cache=True)
+def _outside_box(parent, child, fractions, centre, axes, half):
+    """Bool (P,): no point at ``fractions`` of the bone parent -> child inside the oriented box."""
+    n = child.shape[0]
+    out = np.ones(n, dtype=np.bool_)
+    for i in range(n):
+        for f in fractions:
+            inside = True
+            for a in range(3):
+                loc = 0.0
+                for d in range(3):
+                    p = parent[i, d] + f * (child[i, d] - parent[i, d])
+                    loc += (p - centre[d]) * axes[a, d]
+                if abs(loc) > half[a]:
+                    inside = False
+                    break
+            if inside:
+                out[i] = False
+                break
+    return out

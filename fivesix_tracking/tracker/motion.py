@@ -10,21 +10,51 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 
 import numpy as np
+from numba import njit
 
 from .kinematics import JointLimits
 
 BOUNDARIES = ("reflect", "clamp")
 
 
-def reflect_into(x: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
-    """Fold values into [low, high] by mirroring at the bounds (any overshoot, also several
-    widths), per column; a zero-width range collapses to its bound."""
+def reflect_into_reference(x: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """:func:`reflect_into` in numpy (the reference for the kernel's test)."""
     x = np.asarray(x, dtype=float)
     width = high - low
     safe = np.where(width > 0, width, 1.0)
     u = np.mod(x - low, 2.0 * safe)
     u = np.where(u > safe, 2.0 * safe - u, u)
     return np.where(width > 0, low + u, low)
+
+
+@njit(cache=True)
+def _reflect_kernel(x, low, high):
+    n, d = x.shape
+    out = np.empty((n, d), dtype=np.float64)
+    for j in range(d):
+        lo = low[j]
+        w = high[j] - lo
+        for i in range(n):
+            if not w > 0:
+                out[i, j] = lo
+                continue
+            p = 2.0 * w
+            u = (x[i, j] - lo) % p  # Python's (and numpy's) float mod: the divisor's sign
+            if u > w:
+                u = p - u
+            out[i, j] = lo + u
+    return out
+
+
+def reflect_into(x: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Fold values (M, D) into [low, high] (D,) by mirroring at the bounds (any overshoot, also
+    several widths), per column; a zero-width range collapses to its bound."""
+    x = np.asarray(x, dtype=np.float64)
+    low = np.asarray(low, dtype=np.float64)
+    high = np.asarray(high, dtype=np.float64)
+    if x.ndim != 2 or low.shape != (x.shape[1],) or high.shape != low.shape:
+        return reflect_into_reference(x, low, high)
+    return _reflect_kernel(np.ascontiguousarray(x), low, high)
 
 
 class MotionModel(ABC):

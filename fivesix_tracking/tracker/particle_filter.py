@@ -17,6 +17,7 @@ from __future__ import annotations
 from typing import Callable
 
 import numpy as np
+from numba import njit
 
 from .kinematics import JointLimits
 from .motion import MotionModel
@@ -24,9 +25,30 @@ from .motion import MotionModel
 Resampler = Callable[[np.ndarray, np.random.Generator], np.ndarray]
 
 
+@njit(cache=True)
+def _systematic_kernel(w, u):
+    m = w.shape[0]
+    c = np.cumsum(w)
+    c /= c[-1]
+    out = np.empty(m, dtype=np.int64)
+    j = 0
+    for k in range(m):  # the pointers increase: one sweep (searchsorted, side='right')
+        p = (u + k) / m
+        while j < m and c[j] <= p:
+            j += 1
+        out[k] = min(j, m - 1)
+    return out
+
+
 def systematic_resample(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """Indices (M,) drawn systematically: pointers (u + k) / M, u ~ U[0, 1), into the cumulative
     weights. Each particle i is copied floor(M w_i) or ceil(M w_i) times."""
+    w = np.ascontiguousarray(weights, dtype=np.float64)
+    return _systematic_kernel(w, rng.random())
+
+
+def systematic_resample_reference(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """:func:`systematic_resample` in numpy (the reference for the kernel's test)."""
     w = np.asarray(weights, dtype=float)
     m = len(w)
     c = np.cumsum(w)

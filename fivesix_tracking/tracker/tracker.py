@@ -25,7 +25,7 @@ from .kinematics import ARM_JOINTS, SIDES, Constraint, JointLimits, KinematicTre
 from .likelihood import ObservationModel
 from .motion import MotionModel
 from .particle_filter import ParticleFilter, Resampler
-from .shapes import BodyShapes, Cylinder, body_shapes
+from .shapes import BodyShapes, Cylinder, arm_cylinders, head_cylinder, torso_box
 
 if TYPE_CHECKING:
     from .profiles import TrackerConfig
@@ -115,6 +115,10 @@ class ArmTracker:
             init = p.initialiser.sample(side, joint, self.config.particles, rng)
             self.filters[key] = ParticleFilter(init, limits, motion, rng, p.resampler)
         self.frame = 0
+        c = self.config
+        # the torso and head shapes only depend on the (fixed) body: made once
+        self._torso = torso_box(self.body, c.torso_depth, c.torso_height)
+        self._head = head_cylinder(self.body, c.head_radius)
 
     def _weigh(self, pf: ParticleFilter, frame: object, parent: np.ndarray, children: np.ndarray) -> np.ndarray:
         """Observation update of one filter; returns the inner counts (0 for infeasible bones)."""
@@ -161,7 +165,7 @@ class ArmTracker:
         present[list(TRACKED_JOINTS)] = inner >= self.config.min_inner_points
         joints = np.where(present[:, None], hyp, np.nan)
         c = self.config
-        shapes = body_shapes(b, hyp, present, c.radius, c.torso_depth, c.torso_height, c.head_radius)
+        shapes = BodyShapes(arm_cylinders(hyp, present, c.radius), self._torso, self._head)
         survival = np.array([self.filters[k].survival for k in FILTERS])
         result = TrackResult(stamp, self.frame, joints, present, hyp, shapes.cylinders, shapes, survival, inner, angles)
         self.frame += 1
