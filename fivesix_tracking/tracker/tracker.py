@@ -79,6 +79,11 @@ class TrackResult:
     ``shapes`` with the torso box and head cylinder too; ``survival`` (4,) the survival
     diagnostic D of each filter, ``inner_counts`` (4,) the inner points of each best particle
     and ``angles`` (4, 2) its (elevation, azimuth), in ``FILTERS`` order; ``frame`` counts from 0.
+
+    Trackers that estimate more fill the optional fields (the seed leaves them None):
+    ``sigma`` (9,) each joint's position uncertainty (m, one standard deviation; 0 for fixed
+    joints), ``predicted`` (9, 3) the joints ``horizon_s`` seconds after ``stamp`` from the
+    tracker's motion estimate (NaN where missing), ``predicted_sigma`` (9,) its uncertainty.
     """
 
     stamp: Any
@@ -91,6 +96,10 @@ class TrackResult:
     survival: np.ndarray
     inner_counts: np.ndarray
     angles: np.ndarray
+    sigma: np.ndarray | None = None
+    predicted: np.ndarray | None = None
+    predicted_sigma: np.ndarray | None = None
+    horizon_s: float = 0.0
 
 
 class ArmTracker:
