@@ -38,6 +38,8 @@ def test_hsv_kernel_matches_opencv_exactly():
         ref[(img == 0).all(axis=2)] = 0  # black is no colour at all
         np.testing.assert_array_equal(m, ref)
     assert not rows[:5].any() and rows[5:].all()
+    _, _, boxes = hsv_masks(img, ranges + [HSVRange((0, 0), (255, 255), (255, 255))], with_bbox=True)
+    assert boxes == [cv2.boundingRect(m) for m in masks] + [(0, 0, 0, 0)]  # the kernel's boxes, and an empty one
     assert coloured_row_span(rows) == (5, 60)
     assert coloured_row_span(np.zeros(4, bool)) == (0, 0)
 

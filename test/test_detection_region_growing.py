@@ -194,3 +194,20 @@ def test_table_exclusion_spares_what_is_in_front_or_above():
     above = np.full((H, W), 1800, np.uint16)  # nearer than 1.8 m: above the top
     ex = table_exclusion(lagged, depth, 9, front_mm=30, above_mm=above) > 0
     assert not ex[10:20, 10:30].any() and ex[:10, 20:].all()
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 2 ** 32 - 1), st.sampled_from([0, 1, 5, 9]), st.sampled_from([0.0, 30.0]), st.booleans())
+def test_table_exclusion_in_its_window_equals_the_whole_image(seed, dilate_px, front_mm, use_above):
+    from fivesix_tracking.detection.region_growing import _table_exclusion_window, table_exclusion
+    rng = np.random.default_rng(seed)
+    H, W = 40, 50
+    depth = rng.choice([0, 1500, 1700, 1710, 2000], size=(H, W)).astype(np.uint16)
+    table = np.zeros((H, W), np.uint8)
+    y0, x0 = rng.integers(0, H), rng.integers(0, W)
+    table[y0:y0 + rng.integers(0, 25), x0:x0 + rng.integers(0, 30)] = 255
+    table[rng.random((H, W)) < 0.3] = 0
+    above = rng.choice([1600, 1800, 65535], size=(H, W)).astype(np.uint16) if use_above else None
+    want = _table_exclusion_window(table, depth, dilate_px, front_mm, above)
+    got = table_exclusion(table, depth, dilate_px, front_mm, above)
+    assert np.array_equal(got > 0, want > 0)

@@ -45,8 +45,9 @@ _SDIV, _HDIV = _div_tables()
 
 
 @njit(cache=True)
-def _hsv_threshold_kernel(bgr, ranges, sdiv, hdiv, out, row_has_colour):
-    """``ranges`` (K, 6) int64: h_lo, h_hi, s_lo, s_hi, v_lo, v_hi; ``out`` (K, H, W) uint8.
+def _hsv_threshold_kernel(bgr, ranges, sdiv, hdiv, out, row_has_colour, bbox):
+    """``ranges`` (K, 6) int64: h_lo, h_hi, s_lo, s_hi, v_lo, v_hi; ``out`` (K, H, W) uint8;
+    ``bbox`` (K, 4) int64 gets each mask's x0, y0, x1, y1 (x1 < x0: empty).
     Most pixels (grey walls and floor) leave early, at the value or saturation test."""
     H, W, _ = bgr.shape
     K = ranges.shape[0]
@@ -56,6 +57,10 @@ def _hsv_threshold_kernel(bgr, ranges, sdiv, hdiv, out, row_has_colour):
     for k in range(K):
         smin = min(smin, ranges[k, 2])
         vmin_all = min(vmin_all, ranges[k, 4])
+        bbox[k, 0] = W
+        bbox[k, 1] = H
+        bbox[k, 2] = -1
+        bbox[k, 3] = -1
     for y in range(H):
         any_c = False
         for x in range(W):
@@ -90,18 +95,28 @@ def _hsv_threshold_kernel(bgr, ranges, sdiv, hdiv, out, row_has_colour):
                     okh = h >= hlo or h <= hhi
                 if okh and ranges[k, 2] <= s and s <= ranges[k, 3] and ranges[k, 4] <= v and v <= ranges[k, 5]:
                     out[k, y, x] = 255
+                    bbox[k, 0] = min(bbox[k, 0], x)
+                    bbox[k, 1] = min(bbox[k, 1], y)
+                    bbox[k, 2] = max(bbox[k, 2], x)
+                    bbox[k, 3] = max(bbox[k, 3], y)
         row_has_colour[y] = any_c
 
 
-def hsv_masks(bgr: np.ndarray, ranges: list[HSVRange]) -> tuple[np.ndarray, np.ndarray]:
-    """(K, H, W) uint8 masks (255 inside) of the HSV boxes, and (H,) bool rows with any colour."""
+def hsv_masks(bgr: np.ndarray, ranges: list[HSVRange], with_bbox: bool = False):
+    """(K, H, W) uint8 masks (255 inside) of the HSV boxes, and (H,) bool rows with any colour;
+    with ``with_bbox`` also each mask's bounding box as cv2.boundingRect gives it (x, y, w, h)."""
     bgr = check_colour(bgr)
     H, W, _ = bgr.shape
     r = np.array([[x.h[0], x.h[1], x.s[0], x.s[1], x.v[0], x.v[1]] for x in ranges], dtype=np.int64).reshape(-1, 6)
     out = np.zeros((len(r), H, W), dtype=np.uint8)
     rows = np.zeros(H, dtype=np.bool_)
-    _hsv_threshold_kernel(bgr, r, _SDIV, _HDIV, out, rows)
-    return out, rows
+    bb = np.empty((len(r), 4), dtype=np.int64)
+    _hsv_threshold_kernel(bgr, r, _SDIV, _HDIV, out, rows, bb)
+    if not with_bbox:
+        return out, rows
+    boxes = [(0, 0, 0, 0) if b[2] < b[0] else (int(b[0]), int(b[1]), int(b[2] - b[0] + 1), int(b[3] - b[1] + 1))
+             for b in bb]
+    return out, rows, boxes
 
 
 # -- connected components and morphology ---------------------------------------------------------
@@ -387,7 +402,8 @@ def depth_components(mask: np.ndarray, depth: np.ndarray, origin: tuple[int, int
 
 def clean(mask: np.ndarray, min_group: int, close_size: int, min_blob: int, n_largest: int,
           depth: np.ndarray | None = None, split_mm: float = 0.0, rays: tuple | None = None,
-          gate: SeedGate | None = None, join_m: float = 0.0) -> np.ndarray:
+          gate: SeedGate | None = None, join_m: float = 0.0,
+          bbox: tuple[int, int, int, int] | None = None) -> np.ndarray:
     """The thesis's cleaning: drop groups < min_group, close, drop < min_blob, keep n_largest.
 
     With ``depth`` (and the intrinsics' ``rays``) the blobs of the last two steps are split where
@@ -415,7 +431,7 @@ def clean(mask: np.ndarray, min_group: int, close_size: int, min_blob: int, n_la
             _write_kept(labels, keep, out)
         return out
 
-    return on_roi(mask, close_size // 2 + 1, fn, with_origin=True)
+    return on_roi(mask, close_size // 2 + 1, fn, bbox, with_origin=True)
 
 
 # -- the colour step -----------------------------------------------------------------------------
@@ -460,15 +476,16 @@ def colour_seeds(colour: np.ndarray, cfg: ColourConfig = ColourConfig(), depth: 
     of ``cfg.split_depth_mm`` and gown pieces within ``cfg.gown_join_m`` of the largest kept; with
     a ``gate`` (extrinsics + ``cfg.seed_zone``) only blobs whose 3D centroid is inside the zone
     compete for "largest"."""
-    masks, rows = hsv_masks(colour, [cfg.gown, cfg.glove, cfg.table])
+    masks, rows, boxes = hsv_masks(colour, [cfg.gown, cfg.glove, cfg.table], with_bbox=True)
     span = coloured_row_span(rows)
     if span[1] <= span[0]:
         z = np.zeros(masks.shape[1:], dtype=np.uint8)
         return ColourSeeds(z, z.copy(), z.copy(), z.copy(), span)
     sp = cfg.split_depth_mm
     gown = clean(masks[0], cfg.min_group_px, cfg.close_px, cfg.min_blob_px, cfg.gown_blobs, depth, sp, rays, gate,
-                 cfg.gown_join_m)
-    gloves = clean(masks[1], cfg.min_group_px, cfg.close_px, cfg.min_blob_px, cfg.glove_blobs, depth, sp, rays, gate)
+                 cfg.gown_join_m, bbox=boxes[0])
+    gloves = clean(masks[1], cfg.min_group_px, cfg.close_px, cfg.min_blob_px, cfg.glove_blobs, depth, sp, rays, gate,
+                   bbox=boxes[1])
     table = masks[2]
     if cfg.table_open_px > 1:
         table = open_(table, cfg.table_open_px)

@@ -66,23 +66,13 @@ def _grow_kernel(depth, seed, exclude, limit, use_limit, step, offs, max_iter, b
     its direction (0 = the thesis). Returns (iterations, saturated, bounding box of the grown
     pixels as y0, y1, x0, x1)."""
     H, W = depth.shape
-    # closed[y + 1, x + 1]: visited, excluded or (the one-pixel border) off the image: one load
-    # per neighbour tells whether it can be entered or looked through
-    closed = np.zeros((H + 2, W + 2), dtype=np.uint8)
-    closed[0, :] = 1
-    closed[H + 1, :] = 1
-    closed[:, 0] = 1
-    closed[:, W + 1] = 1
-    for y in range(H):
-        for x in range(W):
-            if exclude[y, x] != 0:
-                closed[y + 1, x + 1] = 1
+    visited = np.zeros((H, W), dtype=np.uint8)
     queue = np.empty(H * W, dtype=np.int32)
     tail = 0
     for y in range(y0, y1):
         for x in range(x0, x1):
             if seed[y, x] != 0:
-                closed[y + 1, x + 1] = 1
+                visited[y, x] = 1
     for y in range(y0, y1):
         for x in range(x0, x1):
             if seed[y, x] == 0:
@@ -116,7 +106,7 @@ def _grow_kernel(depth, seed, exclude, limit, use_limit, step, offs, max_iter, b
             for _ in range(bridge + 1):  # through holes (no depth), up to ``bridge`` of them
                 ny += offs[k, 0]
                 nx += offs[k, 1]
-                if ny < -1 or ny > H or nx < -1 or nx > W or closed[ny + 1, nx + 1] != 0:
+                if ny < 0 or ny >= H or nx < 0 or nx >= W or visited[ny, nx] != 0 or exclude[ny, nx] != 0:
                     dn = -1
                     break
                 dn = np.int64(depth[ny, nx])
@@ -127,7 +117,7 @@ def _grow_kernel(depth, seed, exclude, limit, use_limit, step, offs, max_iter, b
             if use_zone and not _in_zone(zrays, zorg, zbox, ny, nx, dn):
                 continue
             if abs(ds - dn) < step:
-                closed[ny + 1, nx + 1] = 1
+                visited[ny, nx] = 1
                 grown[ny, nx] = 255
                 queue[tail] = ny * W + nx
                 tail += 1
@@ -326,8 +316,26 @@ def table_exclusion(table: np.ndarray, depth: np.ndarray, dilate_px: int, front_
     which the point is above the table's top, points.floor_limit_mm) green pixels above the
     table are not table (an arm that moved between the colour and the depth capture shows the
     drape's colour)."""
-    table = table.copy()
-    tdepth = _table_depth(table, depth, above_mm if above_mm is not None else _NO_LIMIT, above_mm is not None)
+    H, W = table.shape
+    x, y, w, h = cv2.boundingRect(table)
+    out = np.zeros((H, W), dtype=np.uint8)
+    if w == 0:
+        return out
+    # everything happens in the table's bounding box grown by the dilation: nothing reaches further
+    pad = max(int(dilate_px), 1)
+    x0, y0, x1, y1 = max(0, x - pad), max(0, y - pad), min(W, x + w + pad), min(H, y + h + pad)
+    above = above_mm[y0:y1, x0:x1] if above_mm is not None else None
+    out[y0:y1, x0:x1] = _table_exclusion_window(table[y0:y1, x0:x1], depth[y0:y1, x0:x1], dilate_px, front_mm,
+                                                above)
+    return out
+
+
+def _table_exclusion_window(table, depth, dilate_px, front_mm, above_mm):
+    """:func:`table_exclusion` on a window (also its reference on the whole image)."""
+    table = np.ascontiguousarray(table).copy()
+    depth = np.ascontiguousarray(depth)
+    above = np.ascontiguousarray(above_mm) if above_mm is not None else _NO_LIMIT
+    tdepth = _table_depth(table, depth, above, above_mm is not None)
     ex = dilate(table, dilate_px, square=True)
     if front_mm <= 0 or dilate_px <= 1:
         return ex

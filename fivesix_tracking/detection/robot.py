@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 
 from .colour import close
-from .config import RobotConfig
+from .config import DetectionError, RobotConfig
 from .region_growing import GrowResult, Zone, check_depth, grow_region
 
 
@@ -29,18 +29,27 @@ class RobotSegmentation:
     result: GrowResult | None
 
 
-def robot_seeds(depth: np.ndarray, cfg: RobotConfig) -> np.ndarray:
-    """uint8 0/255: the seed box's pixels with depth inside ``seed_depth_mm``."""
-    depth = check_depth(depth)
-    H, W = depth.shape
-    seeds = np.zeros((H, W), dtype=np.uint8)
-    if cfg.seed_box is None:
-        return seeds
-    u0, v0, u1, v1 = cfg.seed_box
+def _box_window(seed_box, shape: tuple[int, int]) -> tuple[int, int, int, int]:
+    """The seed box (u0, v0, u1, v1) clipped to the image, as x, y, w, h (0, 0, 0, 0: none)."""
+    if seed_box is None:
+        return 0, 0, 0, 0
+    H, W = shape
+    u0, v0, u1, v1 = seed_box
     u0, u1 = max(0, min(W, u0)), max(0, min(W, u1))
     v0, v1 = max(0, min(H, v0)), max(0, min(H, v1))
     if u1 <= u0 or v1 <= v0:
+        return 0, 0, 0, 0
+    return u0, v0, u1 - u0, v1 - v0
+
+
+def robot_seeds(depth: np.ndarray, cfg: RobotConfig) -> np.ndarray:
+    """uint8 0/255: the seed box's pixels with depth inside ``seed_depth_mm``."""
+    depth = check_depth(depth)
+    seeds = np.zeros(depth.shape, dtype=np.uint8)
+    u0, v0, w, h = _box_window(cfg.seed_box, depth.shape)
+    if w == 0 or h == 0:
         return seeds
+    v1, u1 = v0 + h, u0 + w
     box = depth[v0:v1, u0:u1]
     lo, hi = cfg.seed_depth_mm
     seeds[v0:v1, u0:u1] = np.where((box >= lo) & (box <= hi), np.uint8(255), np.uint8(0))
@@ -56,7 +65,12 @@ def segment_robot(depth: np.ndarray, cfg: RobotConfig, exclude: np.ndarray | Non
     depth = check_depth(depth)
     seeds = robot_seeds(depth, cfg)
     if exclude is not None:
-        seeds[np.asarray(exclude) != 0] = 0
+        exclude = np.asarray(exclude)
+        if exclude.shape != seeds.shape:
+            raise DetectionError(f"exclude is {exclude.shape}, expected the depth image's {seeds.shape}")
+        x, y, w, h = _box_window(cfg.seed_box, seeds.shape)  # seeds are only inside the box
+        win = seeds[y:y + h, x:x + w]
+        win[exclude[y:y + h, x:x + w] != 0] = 0
     if zone is not None and seeds.any():  # a raised hand in the seed box is not the robot
         x, y, w, h = cv2.boundingRect(seeds)
         win = seeds[y:y + h, x:x + w]
