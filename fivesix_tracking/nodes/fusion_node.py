@@ -35,6 +35,16 @@ Its first cloud after that takes it back. Either change is logged, and reported 
 and on a change ``{"node": "fusion", "event": "camera_stale" | "camera_back", "camera": ..,
 "stamp_ns": .., "active_cameras": [..], "stale_cameras": [..]}``.
 
+Bad input never ends the node. A cloud with a bad field layout (no float32 x/y/z, a field beyond
+point_step), truncated data, or in a frame other than its camera's ``<base_name>_ir_optical_frame``
+(fused with that camera's extrinsics its points would land in the wrong place; an empty frame_id
+is taken as the camera's) is dropped with one throttled warning and counted
+(``dropped_bad_messages`` in ``/diagnostics``, per camera and in the summary); its camera counts as
+not heard. NaN or inf points are left out of their cloud, which is fused without them
+(``nonfinite_points`` per camera, ``dropped_nonfinite_points`` in the summary, a throttled
+warning). An empty cloud is valid: that camera sees nobody, and it is fused as zero points (the
+set names it among its ``cameras``).
+
 Sets are fused in a worker thread, in stamp order: a set emitted while the previous one is
 still being fused replaces the one waiting (``skipped_busy``), so an overloaded machine skips
 sets instead of queueing stale ones.
@@ -149,7 +159,7 @@ class FusionNode(FivesixNode):
         self.last_set: dict[str, Any] = {}
         self.dropped_late = 0
         self.dropped_incomplete = 0
-        self._frame_warned: set[str] = set()
+        self.nonfinite = {c: 0 for c in self.order}  # points left out of the clouds: NaN or inf
         self.fuse_errors = 0
         self.worker = LatestWorker(self._fuse, "fuse", self._fuse_failed)
         self._rebuild()
@@ -188,14 +198,13 @@ class FusionNode(FivesixNode):
             a.dropped_late = a.dropped_incomplete = 0
 
     def on_cloud(self, camera: str, topic: str, msg: PointCloud2) -> None:
-        xyz = msgs.cloud_to_xyz(msg, topic).reshape(-1, 3)
+        xyz, nonfinite = msgs.cloud_to_points(msg, topic, frame_id=self.by_name[camera].frame_id)
         stamp = msgs.header_ns(msg)
-        frame = msg.header.frame_id
-        expected = self.by_name[camera].frame_id
-        if frame and frame != expected and camera not in self._frame_warned:
-            self._frame_warned.add(camera)
-            self.get_logger().warning(f"{topic}: frame {frame!r}, expected {expected!r}; fusing it with "
-                                      f"{camera}'s extrinsics anyway")
+        if nonfinite:
+            self.nonfinite[camera] += nonfinite
+            self.get_logger().warning(
+                f"{topic}: {nonfinite} of {nonfinite + len(xyz)} points NaN or inf, left out "
+                f"({sum(self.nonfinite.values())} so far)", throttle_duration_sec=self.p.log_throttle)
         now = time.monotonic()
         if self.first_cloud_at is None:
             self.first_cloud_at = now
@@ -288,6 +297,7 @@ class FusionNode(FivesixNode):
         now = time.monotonic()
         self._count_drops()
         statuses = []
+        bad = {c: cb.dropped[0] for c, cb in zip(self.order, self._callbacks)}
         for c in self.order:
             state = self.state(c)
             seen = self.last_seen[c]
@@ -298,7 +308,8 @@ class FusionNode(FivesixNode):
             statuses.append(msgs.diagnostic_status(
                 f"fusion: {c}", level, text,
                 {"state": state, "rate_hz": self.rates[c].rate(now), "silent_s": silent,
-                 "clouds": self.rates[c].count, "topic": f"/{self.by_name[c].base_name}/person/points"},
+                 "clouds": self.rates[c].count, "topic": f"/{self.by_name[c].base_name}/person/points",
+                 "dropped_bad_messages": bad[c], "nonfinite_points": self.nonfinite[c]},
                 hardware_id=self.by_name[c].base_name))
         ms = list(self.fuse_ms)
         stale = self.stale()
@@ -312,7 +323,7 @@ class FusionNode(FivesixNode):
             "fuse_ms_mean": float(np.mean(ms)) if ms else math.nan, "fuse_ms_max": float(np.max(ms)) if ms else math.nan,
             "dropped_late": self.dropped_late, "dropped_incomplete": self.dropped_incomplete,
             "skipped_busy": self.worker.replaced, "fuse_errors": self.fuse_errors,
-            "dropped_bad_messages": sum(cb.dropped[0] for cb in self._callbacks)}))
+            "dropped_bad_messages": sum(bad.values()), "dropped_nonfinite_points": sum(self.nonfinite.values())}))
         self.pub_diag.publish(msgs.diagnostic_array(statuses, self.last_in_ns))
 
     def stop(self) -> None:

@@ -18,7 +18,10 @@ Conversions (DESIGN, "Frames and units" and "Node graph and topics"):
 * ``sensor_msgs/CameraInfo`` <-> :class:`~fivesix_tracking.camera.Intrinsics` (rectified:
   plumb_bob with zero distortion, R = I, P = [K | 0]);
 * ``sensor_msgs/PointCloud2`` <-> xyz float32, (N, 3) unorganised or (H, W, 3) organised, in the
-  layouts of :mod:`fivesix_tracking.pointcloud`;
+  layouts of :mod:`fivesix_tracking.pointcloud`; read in any layout with little-endian float32
+  x, y, z; an empty cloud is valid (a camera that sees nobody); :func:`cloud_to_points` gives the
+  finite points and counts the NaN/inf ones it leaves out (invalid pixels of a Kinect cloud are
+  NaN: not an error), :func:`check_frame` checks the header's frame;
 * ground truth: (9, 3) joints <-> ``geometry_msgs/PoseArray``, (9,) observed flags <->
   ``sensor_msgs/JointState``; the tracker's joints use the same PoseArray (NaN = missing);
 * ``visualization_msgs/Marker``: cylinders (DESIGN: scale.x = scale.y = diameter, scale.z =
@@ -36,7 +39,7 @@ views into the message buffer where the layout allows: copy before modifying.
 
 from __future__ import annotations
 
-from typing import Iterable, Sequence
+from typing import Any, Iterable, Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -299,35 +302,111 @@ def xyz_to_cloud(
     return msg
 
 
+#: sensor_msgs/PointField datatype names, for error messages.
+POINTFIELD_TYPES = {1: "INT8", 2: "UINT8", 3: "INT16", 4: "UINT16", 5: "INT32", 6: "UINT32", 7: "FLOAT32",
+                    8: "FLOAT64"}
+
+
+def _n_points(msg: PointCloud2) -> int:
+    return int(msg.width) * int(msg.height)
+
+
 def _xyz_offsets(msg: PointCloud2, topic: str) -> tuple[int, int, int]:
+    """Byte offsets of x, y, z, checked: little-endian float32 of count 1, within point_step."""
     fields = {f.name: f for f in msg.fields}
     missing = [n for n in "xyz" if n not in fields]
     if missing:
-        raise MessageError(f"{topic}: cloud has no field {missing[0]!r}")
-    bad = [n for n in "xyz" if fields[n].datatype != FLOAT32 or fields[n].count != 1]
-    if bad or msg.is_bigendian:
-        raise MessageError(
-            f"{topic}: unsupported cloud layout (need little-endian float32 x y z, count 1)"
-        )
+        have = ", ".join(repr(f.name) for f in msg.fields) or "none"
+        raise MessageError(f"{topic}: cloud has no field {missing[0]!r} (fields: {have})")
+    for n in "xyz":
+        f = fields[n]
+        if f.datatype != FLOAT32 or f.count != 1:
+            kind = POINTFIELD_TYPES.get(int(f.datatype), f"datatype {int(f.datatype)}")
+            raise MessageError(f"{topic}: cloud field {n!r} is {kind} with count {int(f.count)}, "
+                               f"need FLOAT32 with count 1")
+    if msg.is_bigendian:
+        raise MessageError(f"{topic}: big-endian cloud, need little-endian float32 x y z")
+    step = int(msg.point_step)
+    for n in "xyz":
+        off = int(fields[n].offset)
+        if off + 4 > step:
+            raise MessageError(f"{topic}: cloud field {n!r} at offset {off} does not fit point_step {step}")
     return tuple(int(fields[n].offset) for n in "xyz")  # type: ignore[return-value]
 
 
-def cloud_to_xyz(msg: PointCloud2, topic: str = "?") -> np.ndarray:
+def cloud_to_xyz(
+    msg: PointCloud2, topic: str = "?", *, shape: tuple[int, int] | None = None
+) -> np.ndarray:
     """xyz of a ``sensor_msgs/PointCloud2``: (H, W, 3) float32 when organised (height > 1), else
-    (N, 3); a read-only zero-copy view for both of our layouts.
+    (N, 3); a read-only zero-copy view for both of our layouts. NaN coordinates are kept as
+    they are (an organised Kinect cloud marks the pixels without depth so): see
+    :func:`cloud_to_points` for the finite points only.
+
+    An empty cloud (width x height = 0: a camera that sees nobody) is valid whatever its fields
+    and point_step, and gives (0, 3) (or (H, 0, 3) / (0, W, 3) when organised).
+
+    Args:
+        msg: the message.
+        topic: named in errors.
+        shape: expected organised (height, width), e.g. the depth grid a Kinect cloud must match.
 
     Raises:
-        MessageError: no float32 x/y/z fields, big-endian data, or a payload shorter than
-            width x height x point_step (truncated data).
+        MessageError: size not ``shape``; no x/y/z field, one not float32 of count 1 or not
+            within point_step, or big-endian data (a bad field layout); a row_step shorter than
+            width x point_step, or a payload shorter than height x row_step (truncated data).
     """
+    h, w = int(msg.height), int(msg.width)
+    if shape is not None and (h, w) != tuple(shape):
+        raise MessageError(f"{topic}: expected an organised {shape[1]}x{shape[0]} cloud, got {w}x{h}")
+    if h * w == 0:
+        return np.zeros((h, w, 3) if h > 1 else (0, 3), np.float32)
     offsets = _xyz_offsets(msg, topic)
     try:
-        xyz = unpack_xyz(
-            msg.data, msg.width, msg.height, msg.point_step, offsets, row_step=msg.row_step
-        )
+        xyz = unpack_xyz(msg.data, w, h, msg.point_step, offsets, row_step=msg.row_step)
     except PointCloudError as exc:
         raise MessageError(f"{topic}: {exc}") from None
-    return xyz if msg.height > 1 else xyz.reshape(-1, 3)
+    return xyz if h > 1 else xyz.reshape(-1, 3)
+
+
+def finite_points(xyz: np.ndarray) -> tuple[np.ndarray, int]:
+    """The points of ``xyz`` ((N, 3) or (H, W, 3)) whose three coordinates are finite, as (M, 3),
+    and how many were left out (NaN or inf in any coordinate). Without any such point, the
+    input itself (reshaped, no copy)."""
+    p = np.asarray(xyz).reshape(-1, 3)
+    ok = np.isfinite(p).all(axis=1)
+    bad = int(len(ok) - np.count_nonzero(ok))
+    return (p if bad == 0 else np.ascontiguousarray(p[ok])), bad
+
+
+def check_frame(msg: Any, expected: str, topic: str = "?") -> None:
+    """Raise unless ``msg.header.frame_id`` is ``expected`` (an empty frame_id is taken as it).
+
+    Raises:
+        MessageError: another frame.
+    """
+    frame = msg.header.frame_id
+    if frame and frame != expected:
+        raise MessageError(f"{topic}: frame {frame!r}, expected {expected!r}")
+
+
+def cloud_to_points(
+    msg: PointCloud2, topic: str = "?", *, frame_id: str | None = None
+) -> tuple[np.ndarray, int]:
+    """The finite points of a cloud (organised or not) as (N, 3) float32, and the number of
+    points left out because a coordinate is NaN or inf (:func:`finite_points`). An empty cloud is
+    valid: (0, 3) and 0.
+
+    Args:
+        msg: the message.
+        topic: named in errors.
+        frame_id: when given, the frame the cloud must be in (:func:`check_frame`).
+
+    Raises:
+        MessageError: as :func:`cloud_to_xyz` and :func:`check_frame`.
+    """
+    if frame_id is not None:
+        check_frame(msg, frame_id, topic)
+    return finite_points(cloud_to_xyz(msg, topic))
 
 
 def cloud_to_bgr(msg: PointCloud2, topic: str = "?") -> np.ndarray:

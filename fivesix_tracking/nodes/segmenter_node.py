@@ -42,9 +42,12 @@ that arrives while the previous one is still being segmented replaces the one wa
 (``skipped_busy`` in ``/diagnostics``), so an overloaded machine drops frames instead of
 publishing ever staler ones.
 
-Bad input never ends the node: a wrong encoding or size, no camera_info yet, a malformed cloud
+Bad input never ends the node: a wrong encoding or size, truncated image data, a camera_info
+with an invalid K (zero, negative or NaN focal lengths) or size, no camera_info yet, a cloud with a
+bad field layout (no float32 x/y/z, a field beyond point_step), truncated or of the wrong size,
 or a segmentation error drops that message with one throttled warning (the count is in the line
-and in ``/diagnostics``).
+and in ``/diagnostics``: ``dropped_bad_messages``). NaN points of the organised cloud are the
+Kinect's pixels without depth: no point there, not an error.
 
 The helpers (:func:`reject_unknown_parameters`, :class:`RateWindow`, :class:`LatestWorker`) are
 shared by the fusion and tracker nodes.
@@ -373,11 +376,7 @@ class SegmenterNode(FivesixNode):
 
     def on_points(self, msg: PointCloud2) -> None:
         topic = self.topics.points
-        shape = self._shape(topic)
-        xyz = msgs.cloud_to_xyz(msg, topic)
-        if xyz.shape != shape + (3,):
-            raise MessageError(f"{topic}: expected an organised {shape[1]}x{shape[0]} cloud, "
-                               f"got {msg.width}x{msg.height}")
+        xyz = msgs.cloud_to_xyz(msg, topic, shape=self._shape(topic))  # NaN pixels: no point, kept
         stamp = msgs.header_ns(msg)
         self._restarted("points", stamp)
         self._feed(self.streams.index("points"), stamp, xyz)

@@ -62,6 +62,13 @@ pose: ``ADD`` on first sight (or when its size changes), ``MOVE`` after, ``REMOV
 goes missing or the person is lost (a MOVE cannot reshape an object, so a per-shape object keeps
 an articulated arm exact).
 
+Bad input never ends the node: a cloud with a bad field layout (no float32 x/y/z, a field beyond
+point_step), truncated data, in a frame other than ``workcell_frame`` (an empty frame_id is taken
+as it) or stamped not after the previous one is dropped with one throttled warning and counted
+(``dropped_bad_messages``, ``out_of_order`` in ``/diagnostics``). NaN or inf points are left out
+of the cloud, which is tracked without them (``dropped_nonfinite_points``, a throttled warning).
+An empty cloud is valid: nobody there, every joint missing.
+
 Each cloud is tracked in a worker thread (:class:`~.segmenter_node.LatestWorker`): a cloud that
 arrives while the previous one is still being tracked replaces the one waiting
 (``skipped_busy``): the filters then take a longer step, rather than the outputs falling behind.
@@ -392,6 +399,7 @@ class TrackerNode(FivesixNode):
         self.window_processing: list[float] = []
         self.out_of_order = 0
         self.track_errors = 0
+        self.nonfinite_points = 0  # points left out of the clouds: NaN or inf
         self.lock = threading.Lock()  # one frame's outputs, or the person-lost ones, at a time
         self.worker = LatestWorker(self._track, "track", self._track_failed)
 
@@ -409,10 +417,13 @@ class TrackerNode(FivesixNode):
 
     # ------------------------------------------------------------------ per cloud
     def on_cloud(self, msg: PointCloud2) -> None:
-        cloud = msgs.cloud_to_xyz(msg, IN_TOPIC).reshape(-1, 3)
+        cloud, nonfinite = msgs.cloud_to_points(msg, IN_TOPIC, frame_id=self.frame)
         stamp = msgs.header_ns(msg)
-        if msg.header.frame_id and msg.header.frame_id != self.frame:
-            raise msgs.MessageError(f"{IN_TOPIC}: frame {msg.header.frame_id!r}, expected {self.frame!r}")
+        if nonfinite:
+            self.nonfinite_points += nonfinite
+            self.get_logger().warning(
+                f"{IN_TOPIC}: {nonfinite} of {nonfinite + len(cloud)} points NaN or inf, left out "
+                f"({self.nonfinite_points} so far)", throttle_duration_sec=self.p.log_throttle)
         reset = False
         if self.last_stamp_ns is not None:
             if stamp < self.last_stamp_ns - RESTART_NS:
@@ -547,6 +558,7 @@ class TrackerNode(FivesixNode):
             "processing_ms_max": float(np.max(proc)) if proc else math.nan,
             "missing_joints": self.last.get("missing_joints", []),
             "dropped_bad_messages": self.callback.dropped[0], "out_of_order": self.out_of_order,
+            "dropped_nonfinite_points": self.nonfinite_points,
             "skipped_busy": self.worker.replaced, "errors": self.track_errors,
         }
         if r is None:
