@@ -28,7 +28,7 @@ class CameraSet:
     def stamp_ns(self) -> int:
         """The set's stamp: the mean of its members' stamps."""
         s = [st for st, _ in self.members.values()]
-        return int(round(sum(s) / len(s)))
+        return (sum(s) + len(s) // 2) // len(s)  # integer mean: a float loses ns at epoch stamps
 
     def messages(self) -> dict[str, Any]:
         return {k: m for k, (_, m) in self.members.items()}

@@ -72,3 +72,14 @@ def test_sets_are_ordered_disjoint_and_within_slop(msgs):
         assert max(stamps) - min(stamps) <= 2 * a.slop_ns
     anchors = [s.anchor_ns for s in sets]
     assert anchors == sorted(anchors)
+
+
+def test_set_stamp_is_exact_at_epoch_stamps():
+    from fivesix_tracking.set_assembler import CameraSet
+    t = 1_765_000_000_123_456_789  # ns since 1970: beyond a float's 53 bits
+    s = CameraSet(t)
+    for i, c in enumerate(("kinect2_1", "kinect2_2", "kinect2_3")):
+        s.members[c] = (t, None)
+    assert s.stamp_ns == t
+    s.members["kinect2_4"] = (t + 3, None)
+    assert s.stamp_ns == t + 1  # (3 / 4 rounded)
