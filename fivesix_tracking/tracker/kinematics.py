@@ -83,7 +83,11 @@ def direction(angles: np.ndarray) -> np.ndarray:
     a = np.asarray(angles, dtype=float)
     el, az = a[..., EL], a[..., AZ]
     ce = np.cos(el)
-    return np.stack([ce * np.cos(az), ce * np.sin(az), np.sin(el)], axis=-1)
+    out = np.empty(a.shape[:-1] + (3,))
+    np.multiply(ce, np.cos(az), out=out[..., 0])
+    np.multiply(ce, np.sin(az), out=out[..., 1])
+    np.sin(el, out=out[..., 2])
+    return out
 
 
 def angles_of(vectors: np.ndarray) -> np.ndarray:

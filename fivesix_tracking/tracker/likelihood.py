@@ -224,7 +224,11 @@ def _finite_points(cloud: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarra
 
 def _bones(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     b = np.ascontiguousarray(np.atleast_2d(np.asarray(b, dtype=np.float64)))
-    a = np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=np.float64), b.shape))
+    a = np.asarray(a, dtype=np.float64)
+    if a.shape != b.shape:  # one parent for all bones (the usual case): repeat it
+        a = np.ascontiguousarray(np.broadcast_to(a, b.shape))
+    elif not a.flags.c_contiguous:
+        a = np.ascontiguousarray(a)
     return a, b
 
 
