@@ -391,6 +391,7 @@ class TrackerNode(FivesixNode):
                 self.get_logger().info("moveit_msgs does not import: no /collision_object")
         self.last_stamp_ns: int | None = None
         self.last_cloud_at: float | None = None  # monotonic
+        self.last_output_at: float | None = None  # monotonic, the last frame published
         self.last_result: Any = None  # the last TrackResult
         self.person = False
         self.last: dict[str, Any] = {}  # the last status
@@ -486,6 +487,7 @@ class TrackerNode(FivesixNode):
         }
         self.pub_status.publish(msgs.json_string(self.last))
         self.last_result = r
+        self.last_output_at = time.monotonic()
         self.rate.add()
         self.window_latency.append(latency_ms)
         self.window_processing.append(processing_ms)
@@ -511,14 +513,18 @@ class TrackerNode(FivesixNode):
             self.pub_collision.publish(obj)
 
     # ------------------------------------------------------------------ person lost
+    def _silent_s(self) -> float:
+        """Time without input: since the last cloud arrived, or since its output went out if
+        tracking it took longer (a slow first frame is not a lost person)."""
+        since = max(self.last_cloud_at or 0.0, self.last_output_at or 0.0)
+        return time.monotonic() - since
+
     def check_person(self) -> None:
-        if not self.person or self.last_cloud_at is None:
-            return
-        silent = time.monotonic() - self.last_cloud_at
-        if silent <= self.p.person_timeout:
+        if not self.person or self.last_cloud_at is None or self._silent_s() <= self.p.person_timeout:
             return
         with self.lock:  # not between a frame's outputs
-            if self.person:
+            silent = self._silent_s()  # again: a frame may have been published meanwhile
+            if self.person and silent > self.p.person_timeout:
                 self._person_lost(silent)
 
     def _person_lost(self, silent: float) -> None:
