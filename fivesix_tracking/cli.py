@@ -85,7 +85,24 @@ def cmd_synth(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """The most complete real thing the project does today: render a short sequence and show it."""
+    """The live node graph on the synthetic workcell, scored as it runs (fivesix_tracking.demo);
+    ``--offline``: render a short bag and run the offline pipeline on it."""
+    if args.action is None:
+        args.action = 5 if args.offline else 1
+    if args.offline:
+        return cmd_demo_offline(args)
+    if args.seconds is not None and args.seconds <= 0 or args.frames is not None and args.frames < 1:
+        print("fivesix demo: --seconds must be > 0 and --frames >= 1", file=sys.stderr)
+        return 2
+    if args.seconds is None:
+        args.seconds = 20.0
+    from .demo import run
+
+    return run(args)
+
+
+def cmd_demo_offline(args: argparse.Namespace) -> int:
+    """The offline demo: render a short sequence to a bag, then sync, detect, track and score it."""
     from .bag.reader import topics
     from .synth.dataset import sequence
     from .synth.output import write_sequence
@@ -96,10 +113,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
         import shutil
 
         shutil.rmtree(out)
-    seq = sequence(1, 5, fps=5.0, n_frames=args.frames)
+    subject, action = args.subject, args.action
+    seq = sequence(subject, action, fps=args.fps, n_frames=args.frames or 25)
     # action 5 (forearms stacked) is the thesis's hardest; the first seconds hold the start pose
-    print(f"fivesix demo: rendering subject 1, action 5 (forearms stacked), {seq.n_frames} frames at 5 Hz, "
-          f"four Kinect v2 -> {out}")
+    print(f"fivesix demo --offline: rendering subject {subject}, action {action}, {seq.n_frames} frames at "
+          f"{args.fps:g} Hz, four Kinect v2 -> {out}")
     s = write_sequence(Workcell(seq), out, points=False, progress=_progress(seq.name))
     print(f"wrote {s['frames']} frames, {s['bag_bytes'] / 1e6:.1f} MB, render {s['render_ms_per_frame']:.0f} ms "
           "per four-camera frame")
@@ -129,7 +147,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         r["profile"] = "seed"
         paths = write_eval_plots(r, [data], [res], out / "eval")
         print(f"figures: {', '.join(paths)}")
-    print("Not yet: the live node graph in the demo (issue 5), the default tracker (issue 6).")
+    print("The live node graph: `fivesix demo` without --offline. Not yet: the default tracker (issue 6).")
     return 0
 
 
@@ -305,10 +323,28 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--plot", help="write PNG figures with this path prefix")
     e.set_defaults(func=cmd_eval)
 
-    d = sub.add_parser("demo", help="render a short sequence and show what was written")
+    d = sub.add_parser("demo", help="the live node graph on the synthetic workcell, scored as it runs "
+                                    "(--offline: render a bag and run the offline pipeline on it)")
+    d.add_argument("--seconds", type=float, help="run this long from the tracker's first output (default 20)")
+    d.add_argument("--frames", type=int, help="run for this many frame periods instead (--offline: frames to "
+                                              "render, default 25)")
+    d.add_argument("--fps", type=float, default=5.0, choices=(5.0, 30.0),
+                   help="frame rate of the synthetic workcell (default 5; the renderer reaches 6-9 Hz here)")
+    d.add_argument("--subject", type=int, default=1, choices=sorted(SUBJECTS))
+    d.add_argument("--action", type=int, choices=ACTIONS,
+                   help="default 1 (waving both extended arms); --offline: 5")
+    d.add_argument("--domain", type=int, help="ROS_DOMAIN_ID of the graph (default: ROS_DOMAIN_ID, else one "
+                                              "of its own)")
+    d.add_argument("--startup-timeout", type=float, default=90.0, metavar="S",
+                   help="fail when the graph is not up and publishing within S seconds (default 90)")
+    d.add_argument("--no-snapshot", dest="snapshot", action="store_false", help="no OUT/snapshot.png")
+    d.add_argument("--no-warm-up", dest="warm_up", action="store_false",
+                   help="do not compile the numba kernels before the graph starts (they are compiled here, once, "
+                        "after an install or a code change)")
+    d.add_argument("--offline", action="store_true", help="the offline demo: render a short bag, then detect, "
+                                                          "track and score it")
+    d.add_argument("--no-preview", dest="preview", action="store_false", help="--offline: no preview and figures")
     d.add_argument("--out", default="out/demo")
-    d.add_argument("--frames", type=int, default=25)
-    d.add_argument("--no-preview", dest="preview", action="store_false")
     d.set_defaults(func=cmd_demo)
 
     pl = sub.add_parser("play", help="play a rosbag2 directory with its recorded timing (player node)")

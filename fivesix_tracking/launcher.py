@@ -27,6 +27,7 @@ with 0, else 1. When a child exits on its own, the graph stops: a source that fi
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import fcntl
 import importlib
@@ -39,7 +40,7 @@ import time
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 PACKAGE = "fivesix_tracking"
 NODES_PACKAGE = f"{PACKAGE}.nodes"
@@ -124,6 +125,9 @@ def yaml_str(text: str) -> str:
 
 def log(text: str) -> None:
     print(f"[launch] {text}", file=sys.stderr, flush=True)
+
+
+_launch_log = log  # ProcessGraph's default (its ``log`` argument shadows the name)
 
 
 # ------------------------------------------------------------------------------ planning
@@ -292,15 +296,28 @@ def _child_setup() -> None:  # pragma: no cover - runs in the child between fork
 
 
 class ProcessGraph:
-    """The graph as child processes (see the module docstring)."""
+    """The graph as child processes (see the module docstring).
+
+    :meth:`run` is ``fivesix launch``: :meth:`start`, wait for a signal or a child's exit,
+    :meth:`stop`. A caller with its own loop (``fivesix demo``) uses the steps: ``with
+    graph.signals():`` (SIGINT/SIGTERM set :attr:`signalled`), :meth:`start`, :meth:`exited`
+    in its loop, :meth:`stop`. With ``log_dir`` each child's stdout and stderr go to
+    ``<log_dir>/<name>.log`` (:meth:`tail` reads its last lines) instead of this terminal;
+    ``log`` replaces the ``[launch]`` lines on stderr.
+    """
 
     def __init__(self, instances: Sequence[NodeInstance], params_file: Path | None,
-                 env: dict[str, str], stop_timeout: float = 10.0) -> None:
+                 env: dict[str, str], stop_timeout: float = 10.0, *,
+                 log_dir: str | os.PathLike | None = None, log: Callable[[str], None] | None = None) -> None:
         self.instances = list(instances)
         self.params_file = params_file
         self.env = env
         self.stop_timeout = stop_timeout
+        self.log_dir = Path(log_dir) if log_dir is not None else None
+        self.log = log if log is not None else _launch_log
         self.procs: list[tuple[NodeInstance, subprocess.Popen]] = []
+        self.log_paths: dict[str, Path] = {}
+        self._files: list[Any] = []
         self._signal: int | None = None
         self._signals = 0
 
@@ -312,43 +329,99 @@ class ProcessGraph:
                 if p.poll() is None:
                     p.send_signal(signal.SIGTERM)
 
-    def run(self) -> int:
-        """Start every node, wait until a signal or a child's exit, stop all; the exit code."""
+    @property
+    def signalled(self) -> int | None:
+        """The first SIGINT / SIGTERM received while :meth:`signals` was active, else None."""
+        return self._signal
+
+    @contextlib.contextmanager
+    def signals(self) -> Iterator[None]:
+        """SIGINT and SIGTERM to this process stop the graph (a second one: SIGTERM at once)."""
         previous = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         try:
-            for inst in self.instances:
-                if self._signal is not None:
-                    break
-                cmd = inst.command(self.params_file)
-                p = subprocess.Popen(cmd, env=self.env, stdin=subprocess.DEVNULL,
-                                     start_new_session=True, preexec_fn=_child_setup)
-                self.procs.append((inst, p))
-                log(f"started {inst.name} (pid {p.pid}): python -m {inst.spec.module_path} "
-                    f"{' '.join(cmd[3:])}")
-            failed = self._watch()
-            failed |= self._stop_all()
-            return 1 if failed else 0
+            yield
         finally:
             for s, h in previous.items():
                 signal.signal(s, h)
 
+    def run(self) -> int:
+        """Start every node, wait until a signal or a child's exit, stop all; the exit code."""
+        with self.signals():
+            self.start()
+            failed = self._watch()
+            failed |= self.stop()
+            return 1 if failed else 0
+
+    def start(self, instances: Sequence[NodeInstance] | None = None) -> None:
+        """Start every node, or those of ``instances`` (of this graph, not yet started), in
+        order; none after a signal. Raises OSError if one cannot be spawned (the ones already
+        started are stopped)."""
+        if self.log_dir is not None:
+            self.log_dir.mkdir(parents=True, exist_ok=True)
+        started = {id(inst) for inst, _ in self.procs}
+        for inst in self.instances if instances is None else instances:
+            if id(inst) in started:
+                continue
+            if self._signal is not None:
+                break
+            cmd = inst.command(self.params_file)
+            out: Any = None
+            if self.log_dir is not None:
+                path = self.log_dir / f"{inst.name}.log"
+                out = open(path, "wb")
+                self._files.append(out)
+                self.log_paths[inst.name] = path
+            try:
+                p = subprocess.Popen(cmd, env=self.env, stdin=subprocess.DEVNULL, stdout=out,
+                                     stderr=subprocess.STDOUT if out is not None else None,
+                                     start_new_session=True, preexec_fn=_child_setup)
+            except OSError:
+                self.stop()
+                raise
+            self.procs.append((inst, p))
+            self.log(f"started {inst.name} (pid {p.pid}): python -m {inst.spec.module_path} "
+                     f"{' '.join(cmd[3:])}")
+
+    def exited(self) -> tuple[NodeInstance, int] | None:
+        """The first child (in start order) that has ended, with its exit code; else None."""
+        for inst, p in self.procs:
+            code = p.poll()
+            if code is not None:
+                return inst, code
+        return None
+
+    def tail(self, name: str, lines: int = 15) -> list[str]:
+        """The last ``lines`` non-empty lines a child wrote (with ``log_dir``; else [])."""
+        path = self.log_paths.get(name)
+        if path is None:
+            return []
+        for f in self._files:
+            try:
+                f.flush()
+            except (OSError, ValueError):
+                pass
+        try:
+            text = path.read_text(errors="replace")
+        except OSError:
+            return []
+        return [ln for ln in text.splitlines() if ln.strip()][-lines:]
+
     def _watch(self) -> bool:
         """Until a signal or a child's exit; True when a child failed."""
         while self._signal is None:
-            for inst, p in self.procs:
-                code = p.poll()
-                if code is None:
-                    continue
+            ended = self.exited()
+            if ended is not None:
+                inst, code = ended
                 if code == 0:
-                    log(f"{inst.name} finished; stopping the graph")
+                    self.log(f"{inst.name} finished; stopping the graph")
                     return False
-                log(f"{inst.name} exited with code {code}; stopping the graph")
+                self.log(f"{inst.name} exited with code {code}; stopping the graph")
                 return True
             time.sleep(0.1)
-        log(f"{signal.Signals(self._signal).name}: stopping the graph")
+        self.log(f"{signal.Signals(self._signal).name}: stopping the graph")
         return False
 
-    def _stop_all(self) -> bool:
+    def stop(self) -> bool:
         """Forward the stop signal, wait, escalate; True when a child failed or was killed."""
         sig = self._signal if self._signal in (signal.SIGINT, signal.SIGTERM) else signal.SIGINT
         for _, p in self.procs:
@@ -361,16 +434,22 @@ class ProcessGraph:
         killed = False
         for inst, p in self.procs:
             if p.poll() is None:
-                log(f"{inst.name} did not stop within {self.stop_timeout:g} s: SIGKILL")
+                self.log(f"{inst.name} did not stop within {self.stop_timeout:g} s: SIGKILL")
                 p.kill()
                 p.wait()
                 killed = failed = True
             elif p.returncode != 0:
-                log(f"{inst.name} ended with code {p.returncode}")
+                self.log(f"{inst.name} ended with code {p.returncode}")
                 failed = True
         if killed:
             clean_stale_shm(min_age_s=0.0)
+        for f in self._files:
+            try:
+                f.close()
+            except OSError:
+                pass
         return failed
+
 
 
 def run_single_process(instances: Sequence[NodeInstance], params_file: Path | None,

@@ -1,5 +1,5 @@
 """PNG figures of an evaluation, like the thesis's (matplotlib: an optional extra, imported only
-here and only when ``fivesix eval --plot`` asks for figures)."""
+here and only when ``fivesix eval --plot`` or ``fivesix demo`` asks for figures)."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ def _plt():
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError as e:  # pragma: no cover - depends on the install
-        raise RuntimeError("--plot needs matplotlib: pip install matplotlib (or .[plots])") from e
+        raise RuntimeError("figures need matplotlib: pip install matplotlib (or .[plots])") from e
     return plt
 
 
@@ -89,21 +89,74 @@ def write_eval_plots(result: dict, datas, outs, prefix: str | Path) -> list[str]
         idx = np.nonzero(o.scored & o.present[:, TRACKED_JOINTS[0]])[0]
         i = int(idx[len(idx) // 2]) if len(idx) else len(d.gt_t) // 2
         k = int(np.argmin(np.abs(d.set_stamps - d.gt_stamp[i])))
-        cloud = d.clouds[k]
-        fig, axes = plt.subplots(1, 3, figsize=(12, 4))
-        for ax, (a, b, title) in zip(axes, ((1, 2, "front (y-z)"), (0, 1, "top (x-y)"), (0, 2, "side (x-z)"))):
-            ax.scatter(cloud[::3, a], cloud[::3, b], s=0.3, c="0.6")
-            for js_, col, lab in ((d.gt_joints[i], "tab:green", "truth"), (o.est[i], "tab:orange", "estimate")):
-                for p, q in BONES:
-                    if np.all(np.isfinite(js_[[p, q]])):
-                        ax.plot(js_[[p, q], a], js_[[p, q], b], color=col, lw=2)
-                ax.scatter(js_[:, a], js_[:, b], s=12, color=col, label=lab)
-            ax.set_aspect("equal")
-            ax.set_title(title)
-        axes[0].legend(loc="lower left", fontsize=7)
-        fig.suptitle(f"{d.name} frame {i}")
+        fig = three_views(plt, d.clouds[k], [(d.gt_joints[i], "tab:green", "truth"),
+                                             (o.est[i], "tab:orange", "estimate")],
+                          title=f"{d.name} frame {i}")
         paths.append(f"{prefix}_frame.png")
-        fig.tight_layout()
         fig.savefig(paths[-1], dpi=110)
         plt.close(fig)
     return paths
+
+
+VIEWS = ((1, 2, "front (y-z)"), (0, 1, "top (x-y)"), (0, 2, "side (x-z)"))
+
+
+def _cylinder_outline(a2: np.ndarray, b2: np.ndarray, r: float) -> np.ndarray:
+    """The outline of a cylinder seen side-on in a view: the axis a2 -> b2 widened by r each side
+    (a circle of radius r when the axis points at the viewer)."""
+    d = b2 - a2
+    n = float(np.hypot(*d))
+    if n < 1e-6:
+        t = np.linspace(0, 2 * np.pi, 24)
+        return a2 + r * np.c_[np.cos(t), np.sin(t)]
+    p = np.array([-d[1], d[0]]) / n * r
+    return np.array([a2 + p, b2 + p, b2 - p, a2 - p])
+
+
+def three_views(plt, cloud: np.ndarray, skeletons, *, cylinders=(), title: str = ""):
+    """A figure of three orthographic views (thesis Fig. 4.28): the cloud (N, 3) in grey, each
+    skeleton ``(joints (9, 3), colour, label)`` as bones and joints (NaN joints left out), and
+    ``cylinders`` ``[(a, b, radius)]`` as translucent outlines."""
+    from matplotlib.patches import Polygon
+
+    cloud = np.asarray(cloud, dtype=float).reshape(-1, 3)
+    fig, axes = plt.subplots(1, 3, figsize=(12, 4.4))
+    step = max(1, len(cloud) // 6000)
+    for ax, (a, b, name) in zip(axes, VIEWS):
+        if len(cloud):
+            ax.scatter(cloud[::step, a], cloud[::step, b], s=0.3, c="0.6", rasterized=True)
+        for k, (p, q, r) in enumerate(cylinders):
+            p, q = np.asarray(p, float), np.asarray(q, float)
+            ax.add_patch(Polygon(_cylinder_outline(p[[a, b]], q[[a, b]], float(r)), closed=True,
+                                 facecolor=(0.1, 0.8, 0.2, 0.25), edgecolor=(0.1, 0.6, 0.2, 0.9), lw=1,
+                                 label="tracked cylinders" if k == 0 else None))
+        for js_, col, lab in skeletons:
+            if js_ is None:
+                continue
+            js_ = np.asarray(js_, dtype=float)
+            for p, q in BONES:
+                if np.all(np.isfinite(js_[[p, q]])):
+                    ax.plot(js_[[p, q], a], js_[[p, q], b], color=col, lw=2)
+            ok = np.all(np.isfinite(js_), axis=1)
+            ax.scatter(js_[ok, a], js_[ok, b], s=12, color=col, label=lab)
+        ax.set_aspect("equal")
+        ax.set_title(name)
+    axes[0].legend(loc="lower left", fontsize=7)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def write_snapshot(path: str | Path, cloud: np.ndarray, *, cylinders=(), estimate=None, truth=None,
+                   title: str = "") -> str:
+    """``fivesix demo``'s PNG: a fused cloud with the tracked cylinders, the tracker's joints and
+    the ground-truth skeleton in three views; returns the path."""
+    plt = _plt()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig = three_views(plt, cloud, [(truth, "tab:blue", "ground truth"), (estimate, "tab:orange", "tracker")],
+                      cylinders=cylinders, title=title)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return str(path)

@@ -30,7 +30,7 @@ from rclpy.signals import SignalHandlerOptions
 from fivesix_tracking.launcher import clean_stale_shm
 from fivesix_tracking.nodes.qos import sensor_qos, reliable_qos, is_sensor_topic
 
-DEADLINE_S = 30.0  # generous: a loaded 2-core machine, first discovery can take seconds
+DEADLINE_S = 60.0  # generous: a loaded 2-core machine, first discovery can take seconds
 DOMAIN_ID = 1 + os.getpid() % 101
 
 
