@@ -42,6 +42,8 @@ from functools import partial
 from pathlib import Path
 from typing import Any, Callable, Iterator, Sequence
 
+from .shipped import shipped_file
+
 PACKAGE = "fivesix_tracking"
 NODES_PACKAGE = f"{PACKAGE}.nodes"
 DEFAULT_CAMERAS: tuple[str, ...] = ("kinect2_1", "kinect2_2", "kinect2_3", "kinect2_4")
@@ -144,11 +146,7 @@ def default_params_file(bag: Path | None = None) -> Path | None:
     """The ``workcell.yaml`` beside a synth bag, else the shipped ``config/workcell.yaml``."""
     if bag is not None and (bag.parent / "workcell.yaml").is_file():
         return bag.parent / "workcell.yaml"
-    here = Path(__file__).resolve().parents[1] / "config" / "workcell.yaml"
-    if here.is_file():
-        return here
-    shared = Path(sys.prefix) / "share" / PACKAGE / "config" / "workcell.yaml"
-    return shared if shared.is_file() else None
+    return shipped_file("config/workcell.yaml")
 
 
 def check_params_file(path: Path) -> None:
@@ -226,11 +224,7 @@ def graph_env(base: dict[str, str] | None = None, domain: int | None = None) -> 
 
 
 def _shipped_profile() -> Path | None:
-    here = Path(__file__).resolve().parents[1] / "config" / "fastdds_shm.xml"
-    if here.is_file():
-        return here
-    shared = Path(sys.prefix) / "share" / PACKAGE / "config" / "fastdds_shm.xml"
-    return shared if shared.is_file() else None
+    return shipped_file("config/fastdds_shm.xml")
 
 
 # ------------------------------------------------------------------------------ /dev/shm

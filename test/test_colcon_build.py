@@ -217,10 +217,6 @@ def test_installed_fusion_node_comes_up_and_stops_on_sigint(ws, tmp_path):
     assert "fusing kinect2_1, kinect2_2, kinect2_3, kinect2_4 into /fivesix/person/points (frame workcell" in err, err
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "launcher.default_params_file() and _shipped_profile() look beside the source tree and under "
-    "sys.prefix only, not in the ament index: `fivesix launch` from a colcon install passes no "
-    "params file (node defaults, default camera list); nodes.runtime.shipped_file() does it right"))
 def test_installed_launcher_finds_the_installed_config(ws, tmp_path):
     code = ("from fivesix_tracking import launcher\n"
             "print(launcher.default_params_file()); print(launcher._shipped_profile())\n")

@@ -47,6 +47,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from ..bag.reader import BagReadError
 from ..config import ConfigError
+from ..shipped import shipped_file
 from .msgs import MessageError
 
 try:  # the pybind11 error type of rcl (bad --ros-args, unparsable params file, ...)
@@ -92,24 +93,6 @@ EXPECTED_ERRORS: tuple[type[BaseException], ...] = (
 
 
 # ------------------------------------------------------------------------------ the process
-def shipped_file(relative: str) -> Path | None:
-    """A file the package ships (e.g. ``config/fastdds_shm.xml``): from the source tree (editable
-    install), else the ament share directory, else ``<prefix>/share/fivesix_tracking``."""
-    here = Path(__file__).resolve().parents[2] / relative
-    if here.is_file():
-        return here
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        p = Path(get_package_share_directory("fivesix_tracking")) / relative
-        if p.is_file():
-            return p
-    except Exception:  # noqa: BLE001 - not in an ament index
-        pass
-    p = Path(sys.prefix) / "share" / "fivesix_tracking" / relative
-    return p if p.is_file() else None
-
-
 def _writable_dir(path: str | os.PathLike) -> bool:
     try:
         Path(path).mkdir(parents=True, exist_ok=True)
