@@ -14,8 +14,9 @@ import sys
 import time
 
 from fivesix_tracking.cli import _parse_ids
-from fivesix_tracking.evaluation import FusedCache, detect_sequence, score, track_sequence
-from fivesix_tracking.synth.dataset import ACTIONS, dataset
+from cached import cached_dataset
+from fivesix_tracking.evaluation import score, track_sequence
+from fivesix_tracking.synth.dataset import ACTIONS
 from fivesix_tracking.synth.subjects import SUBJECTS
 
 THESIS = {  # thesis Table 4.2: (error mm, accuracy) for particles 10/30/50
@@ -35,19 +36,8 @@ def main() -> None:
     ap.add_argument("--profile", default="seed")
     ap.add_argument("--markdown", action="store_true")
     a = ap.parse_args()
-    cache = FusedCache(a.cache)
-    datas = []
     t0 = time.perf_counter()
-    for seq in dataset(subjects=a.subjects, actions=a.actions):
-        if a.frames:
-            seq.n_frames = min(seq.n_frames, a.frames)
-        key = cache.key(seq, None, None, singles=True)
-        d = cache.load(key)
-        if d is None:
-            d = detect_sequence(seq, singles=True)
-            cache.save(key, d)
-        datas.append(d)
-        print(f"{seq.name}: {len(d.clouds)} fused sets", file=sys.stderr, flush=True)
+    datas = cached_dataset(a.subjects, a.actions, a.cache, frames=a.frames)
     detect_s = time.perf_counter() - t0
     grid = []
     for noise in (0.01, 0.1, 0.2, 0.3):
