@@ -195,3 +195,19 @@ class Probe:
 def error_lines(text: str) -> list[str]:
     """Non-empty lines of a process's stderr."""
     return [ln for ln in text.splitlines() if ln.strip()]
+
+
+def stop_all(procs: "dict[str, NodeProcess]") -> dict[str, int]:
+    """SIGINT every running process at once (one each: a second SIGINT makes a node exit at
+    once), wait for each to end, close them all; their exit codes by name."""
+    codes: dict[str, int] = {}
+    try:
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.proc.send_signal(signal.SIGINT)
+        for name, proc in procs.items():
+            codes[name] = proc.wait()
+    finally:
+        for proc in procs.values():
+            proc.close()
+    return codes

@@ -23,7 +23,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import signal
 import time
 from pathlib import Path
 
@@ -40,7 +39,7 @@ from fivesix_tracking.nodes import msgs
 from fivesix_tracking.nodes.qos import reliable_qos, sensor_qos
 from fivesix_tracking.nodes.runtime import FASTDDS_PROFILE, FASTDDS_PROFILE_ENV, shipped_file
 from graph_util import _ros_env, _shm  # noqa: F401  (autouse fixtures)
-from graph_util import NodeProcess, Probe
+from graph_util import NodeProcess, Probe, stop_all
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning:lark.*")
 
@@ -164,18 +163,10 @@ class Rig:
         return int(self.diag_values(name).get(key, 0))
 
     def close(self) -> dict[str, int]:
-        codes = {}
         try:
-            for proc in self.procs.values():  # all at once, then wait for each
-                if proc.poll() is None:
-                    proc.proc.send_signal(signal.SIGINT)
-            for name, proc in self.procs.items():
-                codes[name] = proc.wait()
+            return stop_all(self.procs)
         finally:
-            for proc in self.procs.values():
-                proc.close()
             self.probe.close()
-        return codes
 
 
 @pytest.fixture(scope="module")

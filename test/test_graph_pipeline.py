@@ -18,7 +18,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import signal
 import time
 from pathlib import Path
 
@@ -39,7 +38,7 @@ from fivesix_tracking.tracker import build_tracker, make_config
 from fivesix_tracking.tracker.body_config import body_config_from_dict
 from fivesix_tracking.tracker.shapes import ARM_BONES
 from graph_util import _ros_env, _shm  # noqa: F401  (autouse fixtures)
-from graph_util import NodeProcess, Probe, error_lines, graph_env
+from graph_util import NodeProcess, Probe, error_lines, graph_env, stop_all
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning:lark.*")
 
@@ -385,19 +384,12 @@ class Graph:
         return [s[name] for arr in self.diag for s in [statuses(arr)] if name in s]
 
     def close(self) -> dict[str, int]:
-        codes = {}
-        for proc in self.procs.values():  # all at once (one SIGINT each: a second one exits at once)
-            if proc.poll() is None:
-                proc.proc.send_signal(signal.SIGINT)
-        for name, proc in self.procs.items():
-            try:
-                codes[name] = proc.wait()
-            finally:
+        try:
+            return stop_all(self.procs)
+        finally:
+            for proc in self.stopped:
                 proc.close()
-        for proc in self.stopped:
-            proc.close()
-        self.probe.close()
-        return codes
+            self.probe.close()
 
 
 @pytest.fixture(scope="module")
