@@ -76,6 +76,10 @@ class _Camera:
                                              T_world_cam=self.cfg.T_world_cam, camera=self.cfg.name)
 
 
+_END = object()  # the end-of-input marker the synchronisers are flushed with
+_END_NS = 2 ** 62
+
+
 class DetectionPipeline:
     """Events in, fused person clouds out (``on_set`` is called for each fused set)."""
 
@@ -115,20 +119,34 @@ class DetectionPipeline:
             pairs = [(d[0], d[1], c) for d, c in sets]
         elif ev.stream == DEPTH:
             pairs = [(ev.stamp_ns, ev.payload, None)]
+        return self._segment_pairs(ev.camera, cam, pairs)
+
+    def _segment_pairs(self, name: str, cam: _Camera, pairs) -> list[FusedSet]:
         out: list[FusedSet] = []
         for stamp, depth, colour in pairs:
             t0 = time.perf_counter()
             seg = cam.segmenter.segment(depth, colour)
             self.times.add("segment", time.perf_counter() - t0)
-            for s in self.assembler.add(ev.camera, stamp, seg):
+            for s in self.assembler.add(name, stamp, seg):
                 out.append(self._fuse(s))
         return out
 
     def flush(self) -> list[FusedSet]:
-        return [self._fuse(s) for s in self.assembler.flush()]
+        """The end of the input: each camera's depth/colour synchroniser gives up the pairs it was
+        holding for a next frame that will not come (as if one came on every stream after all
+        others), then the cross-camera sets still open are fused."""
+        out: list[FusedSet] = []
+        for name, cam in self.cameras.items():
+            if cam.sync is None or cam.segmenter is None:
+                continue
+            sets = cam.sync.add(0, _END_NS, _END) + cam.sync.add(1, _END_NS, _END)
+            pairs = [(d[0], d[1], c) for d, c in sets if d is not _END and c is not _END]
+            out.extend(self._segment_pairs(name, cam, pairs))
+        return out + [self._fuse(s) for s in self.assembler.flush()]
 
     def _fuse(self, s) -> FusedSet:
-        msgs = s.messages()
+        got = s.messages()
+        msgs = {k: got[k] for k in self.cameras if k in got}  # the camera table's order, whatever arrived first
         t0 = time.perf_counter()
         fused = self.fusion.fuse({k: m.points_cam for k, m in msgs.items()})
         self.times.add("fuse", time.perf_counter() - t0)

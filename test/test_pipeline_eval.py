@@ -36,6 +36,9 @@ def test_every_frame_gives_a_fused_set_in_the_workcell_frame(data):
     assert np.linalg.norm(np.median(c, axis=0)[:2] - chest[:2]) < 0.3  # the person, not the room
     assert all(len(s) >= 1 for s in data.cameras_in_set)
     assert set(data.singles) == {"kinect2_1", "kinect2_2", "kinect2_3", "kinect2_4"}
+    # the last frame too: flush() empties the depth/colour synchronisers at the end of the input
+    assert abs(int(data.set_stamps[-1]) - int(data.gt_stamp[-1])) < 0.5e9 / data.fps
+    assert len(data.cameras_in_set[-1]) >= 3
 
 
 def test_seed_tracker_follows_the_start_of_a_sequence(data):

@@ -231,7 +231,8 @@ class FusionNode(FivesixNode):
 
     def _publish_set(self, s: Any) -> None:
         """Hand an emitted set to the fusion worker (sets go out in stamp order, once)."""
-        members = s.messages()
+        got = s.messages()
+        members = {k: got[k] for k in self.order if k in got}  # the table's order: the offline pipeline's
         newest = max(st for st, _ in s.members.values())
         if self.last_members_ns is not None and newest <= self.last_members_ns:
             self.dropped_late += 1
