@@ -175,9 +175,39 @@ def cameras_of(params_file: Path | None) -> list[str]:
     return list(DEFAULT_CAMERAS)
 
 
+def _base_names(params_file: Path | None) -> list[str]:
+    if params_file is not None:
+        from .config import ConfigError, load_cameras
+
+        try:
+            return [c.base_name for c in load_cameras(params_file)]
+        except ConfigError:
+            pass
+    return list(DEFAULT_CAMERAS)
+
+
+def bag_params(bag: Path, params_file: Path | None) -> dict[str, list[tuple[str, str]]]:
+    """Per node (spec name, ``"*"`` = every node) the parameters a bag replay needs: the bag's
+    time on ``/clock`` and ``use_sim_time`` everywhere (latency and prediction against the
+    recorded stamps, not today's clock), the player waiting for the segmenters to listen, and,
+    for a ``fivesix synth`` directory replayed with its own ``workcell.yaml``, the tracker's
+    ``body_config`` from the ``body.yaml`` beside it."""
+    infos = [f"/{b}/sd/camera_info" for b in _base_names(params_file)]  # every segmenter takes its camera_info
+    out: dict[str, list[tuple[str, str]]] = {
+        "*": [("use_sim_time", "true")],
+        "player": [("publish_clock", "true"), ("wait_for_subscribers", "1"),
+                   ("wait_topics", "[" + ", ".join(yaml_str(t) for t in infos) + "]")]}
+    body = bag.parent / "body.yaml"
+    if body.is_file() and params_file is not None and params_file.resolve() == (bag.parent / "workcell.yaml").resolve():
+        out["tracker"] = [("body_config", yaml_str(str(body)))]
+    return out
+
+
 def plan(source: str, *, bag: Path | None = None, cameras: Sequence[str] = DEFAULT_CAMERAS,
-         nodes: Sequence[NodeSpec] = NODES, quiet: bool = False) -> list[NodeInstance]:
-    """The node instances to start for ``source`` (``synthetic``, ``bag`` or ``live``).
+         nodes: Sequence[NodeSpec] = NODES, quiet: bool = False,
+         extra: dict[str, list[tuple[str, str]]] | None = None) -> list[NodeInstance]:
+    """The node instances to start for ``source`` (``synthetic``, ``bag`` or ``live``);
+    ``extra``: more parameters per node spec name (``"*"``: for every node).
 
     Raises:
         LaunchError: unknown source, ``bag`` source without a bag, or nothing to start.
@@ -197,6 +227,7 @@ def plan(source: str, *, bag: Path | None = None, cameras: Sequence[str] = DEFAU
         params = list(spec.params)
         if spec.source == "bag":
             params.append(("bag", yaml_str(str(bag))))
+        params += (extra or {}).get("*", []) + (extra or {}).get(spec.name, [])
         if spec.per_camera:
             for cam in cameras:
                 out.append(NodeInstance(spec, f"{spec.name}_{cam}", tuple(params + [("camera", cam)])))
@@ -417,7 +448,9 @@ class ProcessGraph:
 
     def stop(self) -> bool:
         """Forward the stop signal, wait, escalate; True when a child failed or was killed."""
-        sig = self._signal if self._signal in (signal.SIGINT, signal.SIGTERM) else signal.SIGINT
+        # the user's signal, forwarded; when a child failed, SIGTERM: a node still importing (no
+        # handler yet) then ends quietly instead of with a KeyboardInterrupt traceback
+        sig = self._signal if self._signal in (signal.SIGINT, signal.SIGTERM) else signal.SIGTERM
         for _, p in self.procs:
             if p.poll() is None:
                 p.send_signal(sig)
@@ -483,7 +516,8 @@ def launch(source: str, *, bag: str | os.PathLike | None = None,
         log(f"params file {pf}")
     else:
         log("no params file (no --params-file, no config/workcell.yaml): node defaults")
-    instances = plan(source, bag=bag_path, cameras=cameras_of(pf))
+    extra = bag_params(bag_path, pf) if source == "bag" and bag_path is not None else None
+    instances = plan(source, bag=bag_path, cameras=cameras_of(pf), extra=extra)
     if single_process:
         return run_single_process(instances, pf, domain)
     env = graph_env(domain=domain)

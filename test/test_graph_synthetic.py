@@ -203,3 +203,23 @@ def test_launch_exits_non_zero_when_a_child_fails(tmp_path):
     assert f"[player] error: {tmp_path / 'no_bag'}: no such bag" in err
     assert "[launch] player exited with code 2; stopping the graph" in err
     assert "Traceback" not in err
+
+
+PARAMS_FILE = Path(__file__).resolve().parents[1] / "config" / "workcell.yaml"
+
+
+def test_bag_launch_plan_uses_the_bag_clock_and_body(tmp_path):
+    from fivesix_tracking.launcher import bag_params, plan
+
+    (tmp_path / "bag").mkdir()
+    (tmp_path / "workcell.yaml").write_text(PARAMS_FILE.read_text())
+    (tmp_path / "body.yaml").write_text("subject: 1\n")
+    extra = bag_params(tmp_path / "bag", tmp_path / "workcell.yaml")
+    inst = {i.name: dict(i.params) for i in plan("bag", bag=tmp_path / "bag", extra=extra, quiet=True)}
+    assert all(p["use_sim_time"] == "true" for p in inst.values())
+    assert inst["player"]["publish_clock"] == "true" and inst["player"]["wait_for_subscribers"] == "1"
+    assert inst["player"]["wait_topics"] == "[" + ", ".join(f"'/kinect2_{k}/sd/camera_info'" for k in (1, 2, 3, 4)) + "]"
+    assert inst["tracker"]["body_config"] == f"'{tmp_path / 'body.yaml'}'"
+    # another params file: its own body config (if any) is not overridden
+    other = bag_params(tmp_path / "bag", PARAMS_FILE)
+    assert "tracker" not in other

@@ -19,6 +19,8 @@ Parameters (all read-only):
 ``topics``        string[] []   only these topics (empty: all)
 ``wait_for_subscribers`` int 0  before playing, wait until every topic has this many matched
                                 subscriptions (0: do not wait)
+``wait_topics``   string[] []   the topics ``wait_for_subscribers`` looks at (empty: every
+                                played topic; ones the bag lacks are ignored)
 ``delay``         double 0.0    then wait this many seconds more
 ================  ============  =========================================================
 
@@ -72,6 +74,8 @@ PARAMS = (
     Param("wait_for_subscribers", 0,
           "before playing, wait until each topic has this many matched subscriptions",
           check=lambda v: v >= 0, expected="an integer >= 0"),
+    Param("wait_topics", [], "the topics wait_for_subscribers counts (empty: every played topic)",
+          type=Parameter.Type.STRING_ARRAY),
     Param("delay", 0.0, "seconds to wait before playing (after wait_for_subscribers)",
           check=lambda v: v >= 0, expected="seconds >= 0"),
 )
@@ -157,7 +161,9 @@ class PlayerNode(FivesixNode):
     def _run(self) -> None:
         p = self.params
         try:
-            pubs = list(self._pubs.values())
+            pubs = [pub for t, pub in self._pubs.items() if not p.wait_topics or t in p.wait_topics]
+            if p.wait_topics and not pubs:
+                self.get_logger().warning(f"none of wait_topics {list(p.wait_topics)} is played: not waiting")
             if not wait_for_subscribers(pubs, p.wait_for_subscribers, self._stop,
                                         self.get_logger().info):
                 return
