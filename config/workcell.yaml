@@ -160,7 +160,9 @@ fusion:
     slop: 0.1                         # clouds within this of a set's first stamp join it (s; half a 5 Hz period)
     # A set short of a live camera (a dropped frame) goes out once a cloud arrives stamped more
     # than slop + timeout after its first (s): with 0.05 at 5 Hz, the next frame's first cloud
-    # (200 ms later); a camera later than that loses its frame. 30 Hz: slop 0.016, timeout 0.
+    # (200 ms later); a camera later than that loses its frame. 30 Hz: slop 0.03, timeout 0.033
+    # (the cameras' clocks are up to 30 ms apart: with slop 0.016 most sets lack a camera;
+    # measured on a 30 Hz synth bag, bench/graph_bench.py: 629 of 733 sets with all four).
     timeout: 0.05
     camera_timeout: 1.0               # a camera silent this long (s) is fused without, and reported
     min_cameras: 1                    # sets with fewer cameras are dropped
