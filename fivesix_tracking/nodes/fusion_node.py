@@ -75,7 +75,8 @@ from ..fusion import CloudFusion, FusionConfig, FusionError
 from ..set_assembler import SetAssembler
 from . import msgs
 from .qos import RELIABLE_QOS
-from .runtime import FivesixNode, Param, ParameterError, drop_bad_messages, run_node
+from ..warm_up import warm_up_fusion
+from .runtime import FivesixNode, Param, ParameterError, drop_bad_messages, run_node, warm_up_kernels
 from .segmenter_node import RESTART_NS, reject_unknown_parameters
 from .workers import LatestWorker, RateWindow
 
@@ -143,6 +144,7 @@ class FusionNode(FivesixNode):
             raise ParameterError(f"parameter '{key.removeprefix('fusion.')}': {what}" if what else str(exc)) from None
         self.order = [c.name for c in self.cameras]
         self.by_name = {c.name: c for c in self.cameras}
+        warm_up_kernels(self, lambda: warm_up_fusion(self.fusion))
         self.slop_ns = int(p.slop * NS_PER_S)
         self.timeout_ns = int(p.timeout * NS_PER_S)
         started = time.monotonic()

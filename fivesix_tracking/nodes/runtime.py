@@ -476,3 +476,16 @@ def _teardown(executor: SingleThreadedExecutor | None, nodes: list[Node], ctx: C
     if executor is not None:
         executor.shutdown(timeout_sec=1.0)
     rclpy.try_shutdown(context=ctx)
+
+
+def warm_up_kernels(node: Node, fn: Callable[[], Any]) -> None:
+    """Run ``fn`` (a core's warm-up: its numba kernels compiled or loaded from the cache) before
+    the node subscribes, so the first real frame is not seconds late; a failure is logged, not
+    fatal (the kernels then load on the first frame)."""
+    t0 = time.perf_counter()
+    try:
+        fn()
+    except Exception as exc:  # noqa: BLE001 - a warm-up must never stop a node
+        node.get_logger().warning(f"kernel warm-up failed ({type(exc).__name__}: {exc}); they load on the first frame")
+        return
+    node.get_logger().info(f"kernels ready in {time.perf_counter() - t0:.1f} s")

@@ -71,10 +71,16 @@ from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from . import msgs
 from .msgs import MessageError
 from .qos import RELIABLE_QOS, SENSOR_QOS
-from .runtime import FivesixNode, Param, ParameterError, drop_bad_messages, run_node
+from .runtime import FivesixNode, Param, ParameterError, drop_bad_messages, run_node, warm_up_kernels
 from .workers import LatestWorker, RateWindow
 
 NODE_NAME = "segmenter"
+
+
+def _warm_up_segmentation(config: Any) -> None:
+    from ..warm_up import warm_up_segmentation
+
+    warm_up_segmentation(config)
 PREFIX = "segmenter."
 DETECTION_PREFIX = PREFIX + "detection."
 NS_PER_S = 1_000_000_000
@@ -317,6 +323,7 @@ class SegmenterNode(FivesixNode):
         self.worker = LatestWorker(self._segment, f"segment_{cam.name}",
                                    lambda exc: self.drops.drop("error", f"{type(exc).__name__}: {exc}"))
         self._callbacks = [drop_bad_messages(self, topic, cb, self.p.log_throttle) for _, topic, cb in subs]
+        warm_up_kernels(self, lambda: _warm_up_segmentation(self.config))  # before the first frame can come
         self._subs = [self.create_subscription(cls, topic, cb, SENSOR_QOS)
                       for (cls, topic, _), cb in zip(subs, self._callbacks)]
         self.create_timer(self.p.diagnostics_period, self.publish_diagnostics)

@@ -112,7 +112,8 @@ from visualization_msgs.msg import MarkerArray
 from ..joints import JOINT_INDEX, JOINT_NAMES, N_JOINTS, TRACKED_JOINTS
 from . import msgs
 from .qos import RELIABLE_QOS
-from .runtime import FivesixNode, Param, ParameterError, drop_bad_messages, run_node
+from ..warm_up import warm_up_tracker
+from .runtime import FivesixNode, Param, ParameterError, drop_bad_messages, run_node, warm_up_kernels
 from .segmenter_node import RESTART_NS, reject_unknown_parameters
 from .workers import LatestWorker, RateWindow
 
@@ -372,6 +373,7 @@ class TrackerNode(FivesixNode):
         inline = {j: vars(p)[f"body.{j}"] for j in BODY_JOINTS}
         self.body = body_from_params(p.body_config, inline)
         self.tracker = build_tracker(self.body, self.config)
+        warm_up_kernels(self, lambda: warm_up_tracker(self.tracker))
         self.filters = [f"{side}_{joint}" for side, joint in FILTERS]
         self.frame = p.workcell_frame
 
@@ -415,6 +417,7 @@ class TrackerNode(FivesixNode):
 
     def now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
+
 
     # ------------------------------------------------------------------ per cloud
     def on_cloud(self, msg: PointCloud2) -> None:
