@@ -192,6 +192,11 @@ def _eval_datas(args, progress_label=True):
     for seq in seqs:
         key = cache.key(seq, cams, None) if cache else None
         d = cache.load(key) if cache else None
+        if d is not None and d.arm_surface is None:  # cached before containment: render the truth only
+            from .containment import arm_surface_sequence
+
+            d.arm_surface = arm_surface_sequence(seq)
+            cache.save(key, d)
         if d is None:
             d = detect_sequence(seq, cameras=cams, progress=_progress(seq.name) if progress_label else None)
             if cache:
@@ -231,7 +236,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     except TrackerConfigError as e:
         print(f"fivesix eval: {e}", file=sys.stderr)
         return 2
-    result = score(datas, outs)
+    result = score(datas, outs, {"latency_s": args.latency, "horizon_s": args.horizon})
     result["profile"] = args.profile
     result["config"] = {"particles": args.particles or 50, "noise": args.noise if args.noise is not None else 0.2,
                         "cameras": args.cameras or [1, 2, 3, 4]}
@@ -254,7 +259,7 @@ def _grid(args, datas) -> int:
     for n in (10, 30, 50):
         for noise in (0.01, 0.1, 0.2, 0.3):
             r = score(datas, [track_sequence(d, args.profile, particles=n, sigma_el=noise, sigma_az=noise)
-                              for d in datas])
+                              for d in datas], envelope=False)
             rows.append({"particles": n, "noise": noise, "mean_error_mm": r["mean_error_mm"],
                          "accuracy_10cm": r["accuracy_10cm"], "miss_rate": r["miss_rate"],
                          "false_rate": r["false_rate"], "frames": r["frames"]})
@@ -274,6 +279,13 @@ def _print_eval(r: dict) -> None:
     print(f"profile {r['profile']}: {r['frames']} frames, accuracy@10cm {_fmt(r['accuracy_10cm'], '.4f')}, "
           f"mean error {_fmt(r['mean_error_mm'], '.1f')} mm, miss {_fmt(r['miss_rate'], '.4f')}, "
           f"false {_fmt(r['false_rate'], '.4f')}, tracker {_fmt(r['ms_per_frame'], '.1f')} ms/frame")
+    if r.get("containment") is not None:
+        d = r["containment_detail"]
+        print(f"  containment {_fmt(r['containment'], '.4f')} "
+              f"(envelope radius {_fmt(r['envelope_radius_mm'], '.0f')} mm), "
+              f"predicted {_fmt(r['containment_predicted'], '.4f')} at {d['horizon_s']:g} s (radius "
+              f"{_fmt(r['envelope_radius_predicted_mm'], '.0f')} mm{', fallback' if d['fallback'] else ''}), "
+              f"latency {d['latency_s']:g} s")
     for key in ("per_joint", "per_action", "per_subject"):
         for name, v in r.get(key, {}).items():
             print(f"  {key[4:]:7s} {name:12s} A@10cm {_fmt(v['accuracy_10cm'], '.4f')}  "
@@ -319,6 +331,10 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--fps", type=float, default=5.0, choices=(5.0, 30.0))
     e.add_argument("--frames", type=int, help="at most this many frames a sequence (quick looks)")
     e.add_argument("--cache", default=".cache/fused", help="fused-cloud cache folder ('' for none)")
+    e.add_argument("--latency", type=float, default=0.0, metavar="S",
+                   help="containment: the envelope is published S s after its stamp (default 0)")
+    e.add_argument("--horizon", type=float, default=0.3, metavar="S",
+                   help="containment: horizon of the predicted envelope when the tracker has none of its own (s)")
     e.add_argument("--json", action="store_true")
     e.add_argument("--plot", help="write PNG figures with this path prefix")
     e.set_defaults(func=cmd_eval)

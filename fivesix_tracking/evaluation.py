@@ -42,6 +42,7 @@ class SequenceData:
     body: BodyConfig
     stage_ms: dict = field(default_factory=dict)
     singles: dict[str, list[np.ndarray]] = field(default_factory=dict)  # camera -> per-set cloud alone
+    arm_surface: Any = None  # containment.ArmSurface: the true arm surface per gt frame (None: unknown)
 
     def single_camera(self, camera: str) -> "SequenceData":
         """The same sequence as one camera alone would have seen it (thesis Fig. 4.22-4.24)."""
@@ -51,7 +52,7 @@ class SequenceData:
         keep = [i for i, c in enumerate(clouds) if len(c)]
         return SequenceData(self.name, dict(self.groups), self.fps, self.t0_ns, self.set_stamps[keep],
                             [clouds[i] for i in keep], [(camera,)] * len(keep), self.gt_t, self.gt_stamp,
-                            self.gt_joints, self.gt_observed, self.body, self.stage_ms)
+                            self.gt_joints, self.gt_observed, self.body, self.stage_ms, arm_surface=self.arm_surface)
 
 
 def _camera_configs_for(wc) -> list[CameraConfig]:
@@ -67,6 +68,7 @@ def _camera_configs_for(wc) -> list[CameraConfig]:
 def detect_sequence(seq, rig=None, cameras: Iterable[str] | None = None, detection: dict | None = None,
                     progress=None, singles: bool = False) -> SequenceData:
     """Render ``seq`` frame by frame in memory and run sync, segmentation and fusion on it."""
+    from .containment import ArmSurfaceCollector
     from .synth.output import measured_body
     from .synth.timing import EPOCH_NS
     from .synth.workcell import Workcell
@@ -76,10 +78,12 @@ def detect_sequence(seq, rig=None, cameras: Iterable[str] | None = None, detecti
     pipe = DetectionPipeline(cams, fps=seq.fps, detection=detection, use=cameras, singles=singles)
     gt = []
     sets = []
+    arms = ArmSurfaceCollector(wc)
 
     def frames():
         for f in wc.frames():
-            gt.append(f)
+            arms.add(f)
+            gt.append(WorkcellTruth(f.t, f.stamp_ns, f.joints, f.observed))  # not the images
             if progress:
                 progress(len(gt), seq.n_frames)
             yield f
@@ -101,7 +105,17 @@ def detect_sequence(seq, rig=None, cameras: Iterable[str] | None = None, detecti
         gt_observed=np.stack([f.observed for f in gt]) if gt else np.zeros((0, N_JOINTS), bool),
         body=body, stage_ms=stage,
         singles={c: [s.singles.get(c, np.zeros((0, 3), np.float32)) for s in sets] for c in pipe.cameras}
-        if singles else {})
+        if singles else {}, arm_surface=arms.result())
+
+
+@dataclass(frozen=True)
+class WorkcellTruth:
+    """What detect_sequence keeps of a rendered frame."""
+
+    t: float
+    stamp_ns: int
+    joints: np.ndarray
+    observed: np.ndarray
 
 
 def detect_bag(seq_dir: str | Path, cameras: Iterable[str] | None = None, detection: dict | None = None) -> SequenceData:
@@ -144,6 +158,7 @@ class TrackOutput:
     scored: np.ndarray  # (T,) bool: frames from the tracker's start on
     frames_without_output: int
     ms_per_frame: float
+    results: list = field(default_factory=list)  # the tracker's TrackResults, in stamp order (envelopes)
 
 
 def track_sequence(data: SequenceData, profile: str = "seed", **overrides: Any) -> TrackOutput:
@@ -152,7 +167,7 @@ def track_sequence(data: SequenceData, profile: str = "seed", **overrides: Any) 
     frame with none is scored as not estimated."""
     tracker = build_tracker(data.body, make_config(profile, **overrides))
     start_ns = data.t0_ns + int(round(data.body.start_t * 1e9)) - int(0.5e9 / data.fps)
-    outs_t, outs_j, outs_p = [], [], []
+    outs_t, outs_j, outs_p, outs_r = [], [], [], []
     track_s = 0.0
     for stamp, cloud in zip(data.set_stamps, data.clouds):
         if stamp < start_ns:
@@ -163,6 +178,7 @@ def track_sequence(data: SequenceData, profile: str = "seed", **overrides: Any) 
         outs_t.append(int(stamp))
         outs_j.append(r.joints)
         outs_p.append(r.present)
+        outs_r.append(r)
     T = len(data.gt_stamp)
     est = np.full((T, N_JOINTS, 3), np.nan)
     present = np.zeros((T, N_JOINTS), bool)
@@ -181,10 +197,15 @@ def track_sequence(data: SequenceData, profile: str = "seed", **overrides: Any) 
         missing = int((~near & scored).sum())
     else:
         missing = int(scored.sum())
-    return TrackOutput(est, present, scored, missing, 1000.0 * track_s / max(len(outs_t), 1))
+    return TrackOutput(est, present, scored, missing, 1000.0 * track_s / max(len(outs_t), 1), outs_r)
 
 
-def score(datas: list[SequenceData], outs: list[TrackOutput]) -> dict:
+def score(datas: list[SequenceData], outs: list[TrackOutput], envelope: dict | bool | None = None) -> dict:
+    """The tracking metrics, and containment (``containment.containment_scores``; ``envelope``:
+    its keyword arguments, e.g. ``latency_s``, ``horizon_s``, ``config``; False: no containment,
+    about 3 ms an output saved)."""
+    from .containment import containment_scores
+
     m = TrackingMetrics(skip_s=1.0)
     for d, o in zip(datas, outs):
         k = o.scored
@@ -198,6 +219,8 @@ def score(datas: list[SequenceData], outs: list[TrackOutput]) -> dict:
         for k, v in d.stage_ms.items():
             stages.setdefault(k, []).append(v)
     out["stage_ms"] = {k: round(float(np.mean(v)), 2) for k, v in sorted(stages.items())}
+    if envelope is not False:
+        out.update(containment_scores(datas, outs, **(envelope or {})))
     return out
 
 
@@ -235,9 +258,12 @@ class FusedCache:
         for cam in meta.get("single_cameras", []):
             so, sp = z[f"single_offsets_{cam}"], z[f"single_points_{cam}"]
             singles[cam] = [sp[so[i]:so[i + 1]] for i in range(len(so) - 1)]
+        from .containment import ArmSurface
+
         return SequenceData(meta["name"], meta["groups"], meta["fps"], meta["t0_ns"], z["set_stamps"], clouds,
                             meta["cameras_in_set"], z["gt_t"], z["gt_stamp"], z["gt_joints"], z["gt_observed"],
-                            body_config_from_dict(meta["body"], key), meta["stage_ms"], singles)
+                            body_config_from_dict(meta["body"], key), meta["stage_ms"], singles,
+                            ArmSurface.from_arrays(z))
 
     def save(self, key: str, d: SequenceData) -> None:
         self.root.mkdir(parents=True, exist_ok=True)
@@ -250,6 +276,8 @@ class FusedCache:
         for cam, clouds in d.singles.items():
             extra[f"single_offsets_{cam}"] = np.cumsum([0] + [len(c) for c in clouds])
             extra[f"single_points_{cam}"] = np.concatenate(clouds) if clouds else np.zeros((0, 3), np.float32)
+        if d.arm_surface is not None:
+            extra.update(d.arm_surface.arrays())
         tmp = self.root / f"{key}.tmp.npz"
         np.savez(tmp, meta=np.array(meta, dtype=object), offsets=offs, points=pts, set_stamps=d.set_stamps,
                  gt_t=d.gt_t, gt_stamp=d.gt_stamp, gt_joints=d.gt_joints, gt_observed=d.gt_observed, **extra)
