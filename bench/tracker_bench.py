@@ -4,12 +4,14 @@ clouds of the synthetic dataset. Prints JSON.
     .venv/bin/python bench/tracker_bench.py [--subject S --action A] [--frames N]
 
 The fused clouds are computed first (not timed); each configuration then tracks the same
-clouds; median and p90 per frame after the first (numba warm-up). Target (issue 4): under 2 ms
-a frame for four filters of 50 particles.
+clouds; median and p90 per frame after the first (numba warm-up), as wall time and as the
+process's CPU time (``cpu_ms_per_frame``: on a shared machine the wall time also counts the waits
+for a core). Target (issue 4): under 2 ms a frame for four filters of 50 particles.
 """
 
 import argparse
 import json
+import os
 import time
 
 import numpy as np
@@ -29,17 +31,19 @@ def main() -> None:
     data = detect_sequence(sequence(a.subject, a.action, n_frames=a.frames))
     out = {"benchmark": "tracker", "profile": a.profile, "sequence": data.name, "frames": len(data.clouds),
            "cloud_points_median": int(np.median([len(c) for c in data.clouds])), "ms_per_frame": {},
-           "target_ms_50_particles": 2.0}
+           "cpu_ms_per_frame": {}, "target_ms_50_particles": 2.0}
     for n in (10, 50, 200):
         tr = build_tracker(data.body, make_config(a.profile, particles=n))
-        ms = []
+        ms, cpu = [], []
         for i, (stamp, cloud) in enumerate(zip(data.set_stamps, data.clouds)):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             tr.step(cloud, int(stamp))
             if i > 0:
                 ms.append(1000 * (time.perf_counter() - t0))
-        out["ms_per_frame"][str(n)] = {"median": round(float(np.median(ms)), 2),
-                                       "p90": round(float(np.percentile(ms, 90)), 2)}
+                cpu.append(1000 * (time.process_time() - c0))
+        for key, v in (("ms_per_frame", ms), ("cpu_ms_per_frame", cpu)):
+            out[key][str(n)] = {"median": round(float(np.median(v)), 2), "p90": round(float(np.percentile(v, 90)), 2)}
+    out["load_average_1min"] = round(os.getloadavg()[0], 2)
     print(json.dumps(out, indent=1))
 
 
