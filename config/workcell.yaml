@@ -214,8 +214,15 @@ tracker:
     # torso_height: 0.55                # torso box height (m)
     # head_radius: 0.11                 # head cylinder radius (m)
     # seed: 0                           # random seed of the filters
-    prediction_horizon: 0.3           # the predicted envelope is for this long after publishing (s)
-    max_speed: 1.6                    # it grows by this speed x (horizon + latency) (m/s)
+    # The protective envelope (issue 6; tracker/envelope.py): capsules around the tracked arm bones,
+    # radius r_bone + envelope_body_margin + envelope_k_sigma x sigma + max_speed x latency, published
+    # on /fivesix/arm_cylinders and (predicted) /fivesix/arm_cylinders_predicted.
+    prediction_horizon: 0.3           # s after publishing the predicted envelope is for (the tracker's, if it predicts)
+    max_speed: 1.6                    # m/s (ISO 13855 hand speed): x latency, and x horizon without a prediction
+    envelope_k_sigma: 3.0             # this many of the tracker's joint sigmas (per axis)
+    envelope_body_margin: 0.04        # m past the bone's radius: the loose sleeve, the glove
+    envelope_hand_length: 0.12        # m: the forearm's capsule goes on past the wrist (the hand)
+    envelope_missing: reach           # a missing elbow / wrist: reach (a sphere of all the limb can reach) or drop
     max_latency: 2.0                  # a latency beyond this (s) is clamped, with a warning (stamps off this clock)
     joint_radius: 0.04                # radius of the joint spheres (m)
     min_person_points: 50             # fewer fused points: nobody there (all joints missing)

@@ -3,7 +3,9 @@
 * start-up: a broken params file, a missing camera entry, a bad quaternion, a bad detection
   value, a typo'd key, no body config: one error line naming the key, exit code 2;
 * the tracker alone, fed clouds from here: joints in order with the input's stamp, a missing
-  joint NaN and listed in /fivesix/status, DESIGN's cylinder markers, DELETE for missing limbs;
+  joint NaN and listed in /fivesix/status, the protective envelope as DESIGN's cylinder markers
+  (capsules: a cylinder and two end spheres per bone, a reach sphere for a missing joint), DELETE
+  for missing limbs, the predicted envelope grown by the hand speed over the horizon;
 * the whole graph: synthetic_workcell (5 Hz, a short looping sequence) + four segmenters +
   fusion + tracker: person clouds per camera, the fused cloud in the workcell frame around the
   true person, joints and cylinders; one segmenter stopped (fusion goes on with three cameras and
@@ -36,6 +38,7 @@ from fivesix_tracking.nodes.qos import sensor_qos
 from fivesix_tracking.nodes.runtime import FASTDDS_PROFILE, FASTDDS_PROFILE_ENV, shipped_file
 from fivesix_tracking.tracker import build_tracker, make_config
 from fivesix_tracking.tracker.body_config import body_config_from_dict
+from fivesix_tracking.tracker.envelope import ARMS
 from fivesix_tracking.tracker.shapes import ARM_BONES
 from graph_util import _ros_env, _shm  # noqa: F401  (autouse fixtures)
 from graph_util import NodeProcess, Probe, error_lines, graph_env, stop_all
@@ -55,6 +58,10 @@ NODES = "fivesix_tracking.nodes."
 CAMERAS = [f"kinect2_{k}" for k in (1, 2, 3, 4)]
 DEADLINE = 45.0
 BONE = 0.27  # the seed profile's bone lengths (config/workcell.yaml)
+RADIUS = 0.05  # the seed's cylinder radius
+# the envelope (config/workcell.yaml, tracker/envelope.py's EnvelopeConfig): margin, hand, hand speed,
+# horizon, and the bone lengths a reach sphere assumes
+BODY_MARGIN, HAND, SPEED, HORIZON, UPPER_MAX, FOREARM_MAX = 0.04, 0.12, 1.6, 0.3, 0.34, 0.30
 
 
 
@@ -192,7 +199,7 @@ def test_tracker_node_marks_missing_joints(tmp_path):
         j = msgs.pose_array_to_joints(pa)
         missing = [n for n, row in zip(JOINT_NAMES, j) if np.isnan(row).any()]
         assert missing == s["missing_joints"], k  # NaN exactly where the status says missing
-        check_markers(ma, j)
+        check_markers(ma, j, s)
     # start pose filled: everything present; right arm only: the left elbow and wrist missing
     assert [s["missing_joints"] for s in st[:3]] == [[], [], []]
     assert st[3]["missing_joints"] == ["left_elbow", "left_wrist"] and st[3]["person"]
@@ -200,41 +207,88 @@ def test_tracker_node_marks_missing_joints(tmp_path):
     np.testing.assert_allclose(msgs.pose_array_to_joints(joints[0])[[0, 1, 2, 3, 6]],
                                np.array([tr["body"][n] for n in ("chest", "neck", "head", "right_shoulder",
                                                                   "left_shoulder")]), atol=1e-9)
-    # the left limbs of frame 3 are DELETEd, nothing is added for nobody (frame 4)
+    # the left limbs of frame 3 are DELETEd, the left arm's reach sphere added; nothing is added for
+    # nobody (frame 4)
     acts = {(m.ns, m.id): m.action for m in cyl[3].markers}
     assert acts[("arm_cylinders", 7)] == acts[("arm_cylinders", 8)] == Marker.DELETE
     assert acts[("arm_cylinders", 4)] == acts[("arm_cylinders", 5)] == Marker.ADD
+    assert acts[("arm_reach", 7)] == Marker.ADD and acts[("arm_reach", 8)] == Marker.DELETE
     assert all(m.action == Marker.DELETE for m in cyl[4].markers)
-    # the predicted envelope: the same cylinders grown by 1.6 m/s x (0.3 s + latency)
+    assert st[4]["envelope_radius_m"] is None  # nobody: no capsule
+    # the predicted envelope (the seed does not predict: the fallback): the same capsules grown by
+    # 1.6 m/s x 0.3 s, on top of the current envelope's 1.6 m/s x latency
     for ma, pm, s in zip(cyl[:4], pred[:4], st[:4]):
-        cur = {m.id: msgs.marker_cylinder(m) for m in ma.markers if m.ns == "arm_cylinders" and m.action == Marker.ADD}
-        grown = {m.id: msgs.marker_cylinder(m) for m in pm.markers
-                 if m.ns == "arm_cylinders_predicted" and m.action == Marker.ADD}
-        assert set(cur) == set(grown) and cur
+        assert s["envelope_fallback"] is True and s["envelope_horizon_s"] == HORIZON
+        assert s["envelope_radius_predicted_m"] == pytest.approx(s["envelope_radius_m"] + SPEED * HORIZON, abs=2e-4)
         margin = s["prediction_margin_m"]
-        assert 1.6 * 0.3 <= margin < 1.6 * (0.3 + 5.0)
-        for i, (a, b, r) in cur.items():
-            ga, gb, gr = grown[i]
-            assert gr == pytest.approx(r + margin, abs=1e-3)
-            assert np.linalg.norm(gb - ga) == pytest.approx(np.linalg.norm(b - a) + 2 * margin, abs=2e-3)
+        assert SPEED * HORIZON <= margin < SPEED * (HORIZON + 5.0)
+        for ns in ("arm_cylinders", "arm_cylinder_ends", "arm_reach"):
+            cur = {m.id: m for m in ma.markers if m.ns == ns and m.action == Marker.ADD}
+            grown = {m.id: m for m in pm.markers if m.ns == ns + "_predicted" and m.action == Marker.ADD}
+            assert set(cur) == set(grown), ns
+            for i, m in cur.items():
+                g = grown[i]
+                assert g.type == m.type and g.scale.x == pytest.approx(m.scale.x + 2 * SPEED * HORIZON, abs=1e-6)
+                np.testing.assert_allclose([g.pose.position.x, g.pose.position.y, g.pose.position.z],
+                                           [m.pose.position.x, m.pose.position.y, m.pose.position.z], atol=1e-9)
+                if m.type == Marker.CYLINDER:  # a capsule grows around the same segment
+                    assert g.scale.z == pytest.approx(m.scale.z, abs=1e-9)
+        cur = {m.id: m for m in ma.markers if m.ns == "arm_cylinders" and m.action == Marker.ADD}
+        assert cur
+        # the torso and head grown by 1.6 m/s x (0.3 s + latency)
+        body = {(m.ns, m.id): m for m in ma.markers + pm.markers if m.ns.startswith("body")}
+        assert body[("body_predicted", 0)].scale.x == pytest.approx(body[("body", 0)].scale.x + 2 * margin, abs=1e-3)
 
 
-def check_markers(ma: MarkerArray, joints: np.ndarray, radius: float = 0.05) -> None:
-    """DESIGN's marker conventions against the joints of the same stamp."""
+def sphere_of(m: Marker) -> tuple[np.ndarray, float]:
+    assert m.type == Marker.SPHERE and m.action == Marker.ADD and m.scale.x == m.scale.y == m.scale.z
+    return np.array([m.pose.position.x, m.pose.position.y, m.pose.position.z]), m.scale.x / 2
+
+
+def check_markers(ma: MarkerArray, joints: np.ndarray, status: dict, bare: float = RADIUS) -> None:
+    """DESIGN's marker conventions for the current envelope (tracker_node) against the joints
+    and the status of the same stamp: per bone a capsule (a CYLINDER a -> b, the forearm's going on
+    past the wrist by the hand, and a SPHERE at each end) of radius bare + body margin + 1.6 m/s x
+    the latency (the seed gives no sigma), a reach sphere for a missing elbow or wrist."""
+    latency = status["prediction_margin_m"] / SPEED - HORIZON  # what the envelope was made for
+    radius = bare + BODY_MARGIN + SPEED * latency
+    assert radius > bare  # the published cylinders are the inflated envelope
     by = {(m.ns, m.id): m for m in ma.markers}
-    for _, p, c in ARM_BONES:
+    for name, p, c in ARM_BONES:
         m = by[("arm_cylinders", c)]  # stable id: the child joint's index
-        if np.isnan(joints[c]).any():
-            assert m.action == Marker.DELETE
+        ends = [by[("arm_cylinder_ends", 2 * c + k)] for k in (0, 1)]
+        if np.isnan(joints[[p, c]]).any():
+            assert m.action == Marker.DELETE and all(e.action == Marker.DELETE for e in ends)
             continue
         assert m.type == Marker.CYLINDER and m.action == Marker.ADD and m.header.frame_id == "workcell"
-        assert m.scale.x == m.scale.y == pytest.approx(2 * radius)
-        a, b, r = msgs.marker_cylinder(m)
-        np.testing.assert_allclose(b, joints[c], atol=1e-6)  # z along the bone, pose at the midpoint
-        if not np.isnan(joints[p]).any():  # (a forearm seen without its elbow starts at the hypothesis)
-            np.testing.assert_allclose(a, joints[p], atol=1e-6)
-        assert m.scale.z == pytest.approx(BONE, abs=1e-6)
-    for i in range(len(JOINT_NAMES)):
+        assert m.scale.x == m.scale.y == pytest.approx(2 * radius, abs=1e-3)
+        a, b, r = msgs.marker_cylinder(m)  # z along the bone, pose at the midpoint
+        bone = joints[c] - joints[p]
+        hand = 0.0 if name.endswith("upper_arm") else HAND
+        np.testing.assert_allclose(a, joints[p], atol=1e-6)
+        np.testing.assert_allclose(b, joints[c] + hand * bone / np.linalg.norm(bone), atol=1e-6)
+        assert m.scale.z == pytest.approx(BONE + hand, abs=1e-6)
+        for e, at in zip(ends, (a, b)):
+            centre, er = sphere_of(e)
+            np.testing.assert_allclose(centre, at, atol=1e-6)
+            assert er == pytest.approx(r)
+    for _, s, e, w, _, _ in ARMS:
+        arm, forearm = by[("arm_reach", e)], by[("arm_reach", w)]
+        if np.isnan(joints[s]).any():  # nobody: no shoulder to hang the arm on
+            assert arm.action == forearm.action == Marker.DELETE
+        elif np.isnan(joints[e]).any():  # around the shoulder, all the arm can reach
+            centre, rr = sphere_of(arm)
+            np.testing.assert_allclose(centre, joints[s], atol=1e-6)
+            assert rr == pytest.approx(UPPER_MAX + FOREARM_MAX + HAND + radius, abs=1e-3)
+            assert forearm.action == Marker.DELETE
+        elif np.isnan(joints[w]).any():  # around the elbow, the forearm's reach
+            centre, rr = sphere_of(forearm)
+            np.testing.assert_allclose(centre, joints[e], atol=1e-6)
+            assert rr == pytest.approx(FOREARM_MAX + HAND + radius, abs=1e-3)
+            assert arm.action == Marker.DELETE
+        else:
+            assert arm.action == forearm.action == Marker.DELETE
+    for i in range(len(JOINT_NAMES)):  # the bare tracked joints
         m = by[("joints", i)]
         if np.isnan(joints[i]).any():
             assert m.action == Marker.DELETE
@@ -484,7 +538,7 @@ def test_joints_and_cylinders(graph):
         for _, p, c in ARM_BONES:  # each tracked joint a bone away from its parent
             if not np.isnan(j[[p, c]]).any():
                 assert np.linalg.norm(j[c] - j[p]) == pytest.approx(BONE, abs=1e-6)
-        check_markers(cyl[stamp], j)
+        check_markers(cyl[stamp], j, s)
         truth = nearest_truth(g, stamp)
         if truth is not None and s["frame"] > 0:
             errors += [np.linalg.norm(j[i] - truth[i]) for i in TRACKED_JOINTS if not np.isnan(j[i]).any()]

@@ -5,6 +5,7 @@ holding every parameter of the three nodes."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 import sys
@@ -25,7 +26,7 @@ from fivesix_tracking.nodes import fusion_node, msgs, segmenter_node, tracker_no
 from fivesix_tracking.nodes.msgs import MessageError
 from fivesix_tracking.nodes.runtime import ParameterError
 from fivesix_tracking.transforms import quat_to_matrix
-from fivesix_tracking.tracker import build_tracker, make_config
+from fivesix_tracking.tracker import build_tracker, envelope, make_config
 from fivesix_tracking.tracker.body_config import body_config_from_dict
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning:lark.*")
@@ -96,33 +97,128 @@ def tracked(cloud: np.ndarray | None = None):
     return tr.step(np.zeros((0, 3), np.float32) if cloud is None else cloud)
 
 
-def test_result_markers_stable_ids_and_deletes():
+def with_joints(r, present, predicted=None, **kw):
+    """The TrackResult ``r`` with only ``present`` joints (the others NaN), optionally a prediction."""
+    joints = np.where(present[:, None], r.hypothesis, np.nan)
+    return dataclasses.replace(r, joints=joints, present=present, predicted=predicted, **kw)
+
+
+#: every (ns, id) a marker array holds, each frame (tracker_node's docstring)
+ALL_IDS = ({("arm_cylinders", i) for i in (4, 5, 7, 8)} | {("arm_cylinder_ends", k) for i in (4, 5, 7, 8)
+                                                             for k in (2 * i, 2 * i + 1)}
+           | {("arm_reach", i) for i in (4, 5, 7, 8)} | {("joints", i) for i in range(N_JOINTS)}
+           | {("body", 0), ("body", 2)})
+
+
+def sphere_of(m):
+    assert m.type == Marker.SPHERE and m.action == Marker.ADD and m.scale.x == m.scale.y == m.scale.z
+    return np.array([m.pose.position.x, m.pose.position.y, m.pose.position.z]), m.scale.x / 2
+
+
+def test_result_markers_show_the_envelope_with_stable_ids_and_deletes():
     r = tracked()
     present = np.ones(N_JOINTS, dtype=bool)
-    present[[7, 8]] = False  # the left elbow and wrist missing
-    joints = np.where(present[:, None], r.hypothesis, np.nan)
-    cyl = [type(c)(c.name, c.a, c.b, c.radius, c.name.startswith("right")) for c in r.cylinders]
-    ma = tracker_node.result_markers(joints, present, cyl, r.shapes.torso, r.shapes.head, True, STAMP, "workcell",
-                                     joint_radius=0.04)
+    present[[5, 7, 8]] = False  # the right wrist, the left elbow and wrist missing
+    rr = with_joints(r, present)
+    lat = 0.1
+    env = envelope.envelopes(rr, lat, 0.3, envelope.EnvelopeConfig())
+    assert env.fallback and {c.name for c in env.current} == {"right_upper_arm", "right_forearm_reach",
+                                                              "left_arm_reach"}
+    ma = tracker_node.result_markers(env.current, rr.joints, present, r.shapes.torso, r.shapes.head, True, STAMP,
+                                     "workcell", joint_radius=0.04)
     by = {(m.ns, m.id): m for m in ma.markers}
-    assert set(by) == ({("arm_cylinders", i) for i in (4, 5, 7, 8)} | {("joints", i) for i in range(N_JOINTS)}
-                       | {("body", 0), ("body", 2)})
-    assert [by[("arm_cylinders", i)].action for i in (4, 5, 7, 8)] == [Marker.ADD, Marker.ADD, Marker.DELETE,
-                                                                       Marker.DELETE]
-    assert [by[("joints", i)].action == Marker.ADD for i in range(N_JOINTS)] == list(present)
+    assert len(by) == len(ma.markers) and set(by) == ALL_IDS
+    added = {k for k, m in by.items() if m.action == Marker.ADD}
+    assert added == ({("arm_cylinders", 4), ("arm_cylinder_ends", 8), ("arm_cylinder_ends", 9), ("arm_reach", 5),
+                      ("arm_reach", 7), ("body", 0), ("body", 2)} | {("joints", i) for i in np.flatnonzero(present)})
+    assert all(m.action == Marker.DELETE for k, m in by.items() if k not in added)
+    # the right upper arm: the capsule shoulder -> elbow, bare 5 cm + 4 cm + 1.6 m/s x 0.1 s, and its end spheres
+    radius = 0.05 + 0.04 + 1.6 * lat
+    a, b, rad = msgs.marker_cylinder(by[("arm_cylinders", 4)])
+    np.testing.assert_allclose(a, rr.joints[3], atol=1e-9)
+    np.testing.assert_allclose(b, rr.joints[4], atol=1e-9)
+    assert rad == pytest.approx(radius) and rad > 0.05
+    for k, end in ((8, a), (9, b)):
+        c, sr = sphere_of(by[("arm_cylinder_ends", k)])
+        np.testing.assert_allclose(c, end, atol=1e-9)
+        assert sr == pytest.approx(radius)
+    # the reach spheres: the right forearm's around the elbow, the whole left arm's around the shoulder
+    c, sr = sphere_of(by[("arm_reach", 5)])
+    np.testing.assert_allclose(c, rr.joints[4], atol=1e-9)
+    assert sr == pytest.approx(0.30 + 0.12 + radius)
+    c, sr = sphere_of(by[("arm_reach", 7)])
+    np.testing.assert_allclose(c, rr.joints[6], atol=1e-9)
+    assert sr == pytest.approx(0.34 + 0.30 + 0.12 + radius)
+    assert by[("arm_reach", 7)].color.a < by[("arm_cylinders", 4)].color.a  # fainter
+    # the bare tracked joints stay visible as the joint spheres
+    c, sr = sphere_of(by[("joints", 4)])
+    np.testing.assert_allclose(c, rr.joints[4])
+    assert sr == pytest.approx(0.04)
     assert by[("body", 0)].type == Marker.CUBE and by[("body", 2)].type == Marker.CYLINDER
-    a, b, rad = msgs.marker_cylinder(by[("arm_cylinders", 4)])  # right upper arm: shoulder -> elbow
-    np.testing.assert_allclose(a, joints[3], atol=1e-9)
-    np.testing.assert_allclose(b, joints[4], atol=1e-9)
-    # the prediction: grown by the margin, its own namespaces; nobody: everything deleted
-    pm = tracker_node.result_markers(joints, present, cyl, r.shapes.torso, r.shapes.head, True, STAMP, "workcell",
-                                     joint_radius=0.04, margin=0.5, suffix="_predicted")
+
+    # the prediction (the seed's fallback): the same capsules grown by 1.6 m/s x 0.3 s, own namespaces,
+    # the torso and head grown by the margin
+    margin = tracker_node.prediction_margin(1.6, env.horizon_s, lat)
+    pm = tracker_node.result_markers(env.predicted, rr.joints, present, r.shapes.torso, r.shapes.head, True, STAMP,
+                                     "workcell", joint_radius=0.04, body_margin=margin, suffix="_predicted",
+                                     rgba=msgs.RGBA_PREDICTED)
     grown = {(m.ns, m.id): m for m in pm.markers}
+    assert set(grown) == {(ns + "_predicted", i) for ns, i in ALL_IDS}
     ga, gb, gr = msgs.marker_cylinder(grown[("arm_cylinders_predicted", 4)])
-    assert gr == pytest.approx(rad + 0.5) and np.linalg.norm(gb - ga) == pytest.approx(np.linalg.norm(b - a) + 1.0)
-    assert grown[("joints_predicted", 0)].scale.x == pytest.approx(2 * 0.54)
-    gone = tracker_node.result_markers(joints, present, cyl, None, None, False, STAMP, "workcell", joint_radius=0.04)
-    assert all(m.action == Marker.DELETE for m in gone.markers) and len(gone.markers) == len(ma.markers)
+    np.testing.assert_allclose(ga, a, atol=1e-9)
+    np.testing.assert_allclose(gb, b, atol=1e-9)
+    assert gr == pytest.approx(radius + 1.6 * 0.3)
+    assert sphere_of(grown[("arm_reach_predicted", 7)])[1] == pytest.approx(0.34 + 0.30 + 0.12 + radius + 0.48)
+    assert grown[("body_predicted", 0)].scale.x == pytest.approx(by[("body", 0)].scale.x + 2 * margin)
+    assert grown[("joints_predicted", 0)].scale.x == pytest.approx(2 * 0.04)
+    # nobody: everything deleted, the same (ns, id)s
+    gone = tracker_node.result_markers(env.current, rr.joints, present, None, None, False, STAMP, "workcell",
+                                       joint_radius=0.04)
+    assert all(m.action == Marker.DELETE for m in gone.markers) and {(m.ns, m.id) for m in gone.markers} == ALL_IDS
+    with pytest.raises(KeyError, match="right_hand"):
+        tracker_node.result_markers((envelope.Capsule("right_hand", a, b, 0.1),), rr.joints, present, None, None,
+                                    True, STAMP, "workcell", joint_radius=0.04)
+
+
+def test_result_markers_whole_arms_drop_and_prediction():
+    r = tracked()
+    present = np.ones(N_JOINTS, dtype=bool)
+    rr = with_joints(r, present)
+    env = envelope.envelopes(rr, 0.0, 0.3, envelope.EnvelopeConfig())
+    by = {(m.ns, m.id): m for m in tracker_node.result_markers(
+        env.current, rr.joints, present, r.shapes.torso, r.shapes.head, True, STAMP, "workcell",
+        joint_radius=0.04).markers}
+    assert all(by[("arm_cylinders", i)].action == Marker.ADD for i in (4, 5, 7, 8))
+    assert all(by[("arm_reach", i)].action == Marker.DELETE for i in (4, 5, 7, 8))
+    a, b, rad = msgs.marker_cylinder(by[("arm_cylinders", 5)])  # the right forearm goes on past the wrist: the hand
+    np.testing.assert_allclose(a, rr.joints[4], atol=1e-9)
+    forearm = rr.joints[5] - rr.joints[4]
+    np.testing.assert_allclose(b, rr.joints[5] + 0.12 * forearm / np.linalg.norm(forearm), atol=1e-9)
+    assert by[("arm_cylinders", 5)].scale.z == pytest.approx(np.linalg.norm(forearm) + 0.12)
+    np.testing.assert_allclose(sphere_of(by[("arm_cylinder_ends", 11)])[0], b, atol=1e-9)
+    assert rad == pytest.approx(0.09)
+    # missing: drop leaves the limb out, no reach sphere
+    present[[7, 8]] = False
+    rr = with_joints(r, present)
+    env = envelope.envelopes(rr, 0.0, 0.3, envelope.EnvelopeConfig(missing="drop"))
+    ma = tracker_node.result_markers(env.current, rr.joints, present, r.shapes.torso, r.shapes.head, True, STAMP,
+                                     "workcell", joint_radius=0.04)
+    assert not [m for m in ma.markers if m.ns in ("arm_reach", "arm_cylinder_ends") and m.action == Marker.ADD
+                and m.id >= 14]
+    assert all(m.action == Marker.DELETE for m in ma.markers if m.ns == "arm_reach")
+    # a tracker that predicts: the predicted capsules between the predicted joints
+    shift = np.array([0.2, 0.0, 0.0])
+    rp = with_joints(r, np.ones(N_JOINTS, dtype=bool), predicted=r.hypothesis + shift,
+                     predicted_sigma=np.zeros(N_JOINTS), horizon_s=0.5)
+    env = envelope.envelopes(rp, 0.0, 0.3, envelope.EnvelopeConfig())
+    assert not env.fallback and env.horizon_s == 0.5
+    pm = tracker_node.result_markers(env.predicted, rp.predicted, rp.present, r.shapes.torso, r.shapes.head, True,
+                                     STAMP, "workcell", joint_radius=0.04, suffix="_predicted")
+    byp = {(m.ns, m.id): m for m in pm.markers}
+    pa, pb, _ = msgs.marker_cylinder(byp[("arm_cylinders_predicted", 7)])
+    np.testing.assert_allclose(pa, rp.joints[6] + shift, atol=1e-9)
+    np.testing.assert_allclose(pb, rp.joints[7] + shift, atol=1e-9)
+    np.testing.assert_allclose(sphere_of(byp[("joints_predicted", 8)])[0], rp.joints[8] + shift, atol=1e-9)
 
 
 def test_inflate_cylinder_holds_everything_within_the_margin():
@@ -141,6 +237,8 @@ def test_inflate_cylinder_holds_everything_within_the_margin():
     assert outer.contains(pts[dist <= margin * 0.999]).all() and (dist <= margin).sum() > 100
     assert inner.contains(pts).sum() < outer.contains(pts).sum()
     assert ir == pytest.approx(r + margin) and np.linalg.norm(ib - ia) == pytest.approx(length + 2 * margin)
+    assert tracker_node.inflate_cylinder is envelope.inflate_cylinder  # one implementation, in tracker/envelope.py
+    assert tracker_node.prediction_margin is envelope.prediction_margin
     assert tracker_node.prediction_margin(1.6, 0.3, 0.1) == pytest.approx(0.64)
     assert tracker_node.prediction_margin(1.6, 0.3, -0.5) == pytest.approx(0.48)  # a negative latency is 0
 
@@ -168,24 +266,34 @@ def test_solid_primitive_dimensions():
         msgs.solid_primitive("cylinder", [1, 2, 3])
 
 
-def test_collision_object_with_and_without_moveit(monkeypatch):
-    if not msgs.moveit_available():
-        with pytest.raises(MessageError, match="moveit_msgs is not installed"):
-            msgs.collision_object("x", "add", STAMP, "workcell", shape="box", dimensions=[1, 1, 1])
+class FakeCollisionObject:  # the fields of moveit_msgs/CollisionObject that we set
+    ADD, REMOVE, APPEND, MOVE = 0, 1, 2, 3
 
-    class FakeCollisionObject:  # the fields of moveit_msgs/CollisionObject that we set
-        ADD, REMOVE, APPEND, MOVE = 0, 1, 2, 3
+    def __init__(self):
+        self.header = self.pose = None
+        self.id, self.operation, self.primitives, self.primitive_poses = "", 0, [], []
 
-        def __init__(self):
-            self.header = self.pose = None
-            self.id, self.operation, self.primitives, self.primitive_poses = "", 0, [], []
 
+def install_fake_moveit(monkeypatch):
     fake = types.ModuleType("moveit_msgs.msg")
     fake.CollisionObject = FakeCollisionObject
     monkeypatch.setitem(sys.modules, "moveit_msgs", types.ModuleType("moveit_msgs"))
     monkeypatch.setitem(sys.modules, "moveit_msgs.msg", fake)
     monkeypatch.setattr(msgs, "_MOVEIT", [])
     assert msgs.moveit_available()
+    return FakeCollisionObject
+
+
+@pytest.fixture
+def fake_moveit(monkeypatch):
+    return install_fake_moveit(monkeypatch)
+
+
+def test_collision_object_with_and_without_moveit(monkeypatch):
+    if not msgs.moveit_available():
+        with pytest.raises(MessageError, match="moveit_msgs is not installed"):
+            msgs.collision_object("x", "add", STAMP, "workcell", shape="box", dimensions=[1, 1, 1])
+    install_fake_moveit(monkeypatch)
     s = tracker_node.cylinder_shape("head", np.array([0, 0, 1.4]), np.array([0, 0, 1.7]), 0.11)
     add = msgs.collision_object("p_head", "add", STAMP, "workcell", shape=s.kind, dimensions=s.dimensions,
                                 position=s.position, orientation=s.orientation)
@@ -196,6 +304,43 @@ def test_collision_object_with_and_without_moveit(monkeypatch):
     move = msgs.collision_object("p_head", "move", STAMP, "workcell", position=(1, 2, 3))
     assert move.operation == FakeCollisionObject.MOVE and move.pose.position.x == 1 and not move.primitives
     assert msgs.collision_object("p_head", "remove", STAMP, "workcell").operation == FakeCollisionObject.REMOVE
+
+
+def test_collision_objects_are_the_current_envelope(fake_moveit):
+    r = tracked()
+    present = np.ones(N_JOINTS, dtype=bool)
+    present[8] = False  # the left wrist missing
+    rr = with_joints(r, present)
+    env = envelope.envelopes(rr, 0.05, 0.3, envelope.EnvelopeConfig())
+    shapes = tracker_node.collision_shapes(env.current, r.shapes.torso, r.shapes.head)
+    assert [s.name for s in shapes] == ["right_upper_arm", "right_forearm", "left_upper_arm", "left_forearm_reach",
+                                        "torso", "head"]
+    radius = 0.05 + 0.04 + 1.6 * 0.05
+    for s, cap in zip(shapes, env.current):
+        assert s.kind == "cylinder" and s.dimensions == (pytest.approx(cap.length + 2 * cap.radius, abs=1e-6),
+                                                         pytest.approx(cap.radius, abs=1e-6))
+        np.testing.assert_allclose(s.position, cap.centre, atol=1e-9)
+        axis = quat_to_matrix(s.orientation)[:, 2]
+        if cap.length > 0:  # a reach sphere: any axis
+            np.testing.assert_allclose(axis, cap.axis, atol=1e-9)
+    assert shapes[0].dimensions[1] == pytest.approx(radius) and radius > 0.05  # not the bare 5 cm cylinder
+    assert shapes[3].dimensions == (pytest.approx(2 * (0.42 + radius), abs=1e-6), pytest.approx(0.42 + radius, abs=1e-6))
+    assert shapes[4].kind == "box" and shapes[5].dimensions[1] == pytest.approx(r.shapes.head.radius)
+    # ... through the scene to moveit_msgs: the cylinders' [height, radius]
+    scene = tracker_node.CollisionScene("p_")
+    ops = scene.update(shapes)
+    assert [op for op, _, _ in ops] == ["add"] * 6
+    op, oid, s = ops[0]
+    obj = msgs.collision_object(oid, op, STAMP, "workcell", shape=s.kind, dimensions=s.dimensions, position=s.position,
+                                orientation=s.orientation)
+    assert obj.id == "p_right_upper_arm" and obj.operation == fake_moveit.ADD
+    assert list(obj.primitives[0].dimensions) == pytest.approx([env.current[0].length + 2 * radius, radius])
+    # the wrist back: the reach sphere's object removed, the forearm's added
+    env2 = envelope.envelopes(with_joints(r, np.ones(N_JOINTS, dtype=bool)), 0.05, 0.3, envelope.EnvelopeConfig())
+    ops = scene.update(tracker_node.collision_shapes(env2.current, r.shapes.torso, r.shapes.head))
+    assert ("add", "p_left_forearm") in [(op, oid) for op, oid, _ in ops]
+    assert ("remove", "p_left_forearm_reach") in [(op, oid) for op, oid, _ in ops]
+    assert [op for op, oid, _ in ops if oid == "p_right_upper_arm"] == ["move"]  # same latency: same size
 
 
 # ------------------------------------------------------------------------------ status, diagnostics
@@ -276,6 +421,21 @@ def test_tracker_parameter_errors_name_the_key(tmp_path):
     (tmp_path / "body.yaml").write_text(yaml.safe_dump({"joints": doc()["tracker"]["ros__parameters"]["body"]}))
     b = tracker_node.body_from_params(str(tmp_path / "body.yaml"), {})
     np.testing.assert_allclose(b.chest, body().chest)
+
+
+def test_envelope_parameters_are_the_envelope_config():
+    params = {p.name: p for p in tracker_node.PARAMS}
+    core = envelope.EnvelopeConfig()
+    for name, field in (("envelope_k_sigma", "k_sigma"), ("envelope_body_margin", "body_margin"),
+                        ("envelope_hand_length", "hand_length"), ("envelope_missing", "missing"),
+                        ("max_speed", "max_speed")):
+        assert params[name].default == getattr(core, field), name  # the node's defaults are the core's
+        assert params[name].description and params[name].check(params[name].default)
+    assert params["envelope_k_sigma"].param_type == params["envelope_hand_length"].param_type
+    for name, bad in (("envelope_k_sigma", -1.0), ("envelope_body_margin", 2.0), ("envelope_hand_length", -0.1),
+                      ("envelope_missing", "grow")):
+        assert not params[name].check(bad), name
+    assert params["envelope_missing"].expected == "reach or drop"
 
 
 # ------------------------------------------------------------------------------ config/workcell.yaml

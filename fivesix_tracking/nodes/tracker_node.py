@@ -10,8 +10,8 @@ topic                                       type                                
 ==========================================  ==================================  ===========  ========
 in  ``/fivesix/person/points``              PointCloud2 xyz, workcell frame     -            reliable
 out ``/fivesix/joints``                     geometry_msgs/PoseArray             the cloud's  reliable
-out ``/fivesix/arm_cylinders``              visualization_msgs/MarkerArray      the cloud's  reliable
-out ``/fivesix/arm_cylinders_predicted``    MarkerArray, the grown envelope     the cloud's  reliable
+out ``/fivesix/arm_cylinders``              MarkerArray, the current envelope   the cloud's  reliable
+out ``/fivesix/arm_cylinders_predicted``    MarkerArray, the predicted envelope the cloud's  reliable
 out ``/fivesix/status``                     std_msgs/String, JSON               the cloud's  reliable
 out ``/diagnostics``                        DiagnosticArray                     the cloud's  reliable
 out ``/collision_object``                   moveit_msgs/CollisionObject (when   the cloud's  reliable
@@ -30,7 +30,11 @@ orientation); it is never dropped (the array always has nine poses) nor frozen a
 
     {"node": "tracker", "stamp_ns": .., "frame": k, "person": true,
      "missing_joints": ["left_wrist"], "present": {"chest": true, ...},
-     "latency_ms": .., "processing_ms": .., "points": N, "profile": "seed"}
+     "latency_ms": .., "processing_ms": .., "points": N, "profile": "seed",
+     "prediction_margin_m": .., "envelope_radius_m": .., "envelope_radius_predicted_m": ..,
+     "envelope_fallback": true, "envelope_horizon_s": 0.3}
+
+(the envelope keys: below).
 
 (``JointState`` was not used: its positions are joint angles, not points; a ``MarkerArray`` alone
 cannot say "missing" except by a DELETE, which is an instruction to a viewer, not data.)
@@ -40,27 +44,58 @@ collision objects are removed; the same after ``person_timeout`` s without any c
 stamped with the last cloud's stamp plus the silence, and ``"event": "person_lost"`` in the
 status).
 
-Markers (``/fivesix/arm_cylinders``, DESIGN): per arm bone a ``CYLINDER`` (ns ``arm_cylinders``,
-id = the index of the bone's child joint in the joint order: 4 right upper arm, 5 right forearm,
-7 left upper arm, 8 left forearm) with scale.x = scale.y = the diameter, scale.z = the length,
-the pose at the midpoint and its z along the bone; a ``SPHERE`` per joint (ns ``joints``, id =
-joint index); the torso ``CUBE`` (ns ``body``, id 0) and the head ``CYLINDER`` (ns ``body``,
-id 2). A missing limb or joint gets a ``DELETE`` of its id.
+The protective envelope (issue 6, :mod:`~fivesix_tracking.tracker.envelope`, where all its
+geometry is): capsules around the arms that the real arm stays inside, built once a frame by
+:func:`~fivesix_tracking.tracker.envelope.envelopes` with the latency measured for that very
+frame (``now - stamp`` just before publishing; outside [0, ``max_latency``] it is clamped with a
+warning: the stamps are then not on this node's clock). *current*: per tracked bone a capsule of
+radius ``r_bone + envelope_body_margin + envelope_k_sigma * sigma + max_speed * latency`` (sigma
+the tracker's joint uncertainty, 0 for a tracker that gives none: the seed), the forearm continued
+``envelope_hand_length`` past the wrist; *predicted*: from the tracker's own motion estimate
+(``TrackResult.predicted``) when it gives one, else (the seed; ``"envelope_fallback": true``) the
+current envelope grown by ``max_speed * prediction_horizon``. A joint the tracker reports missing:
+with ``envelope_missing: reach`` a sphere around its parent joint that holds every place the limb
+can reach, with ``drop`` nothing.
 
-Prediction (``/fivesix/arm_cylinders_predicted``, ns suffixed ``_predicted``): where the arms may
-be ``prediction_horizon`` s after the publish time. Until the tracker predicts motion, it is the
-current envelope grown by ``max_speed * (prediction_horizon + latency)`` - radius, both ends
-and the joint spheres (:func:`inflate_cylinder`) - with the latency measured for that very
-message (``now - stamp`` just before publishing; outside [0, ``max_latency``] it is clamped with
-a warning: the stamps are then not on this node's clock).
+``/fivesix/arm_cylinders`` *is* the current envelope (what the collision layer uses), not the bare
+tracked cylinders: issue 6 has "the published cylinders inflated", and a viewer or planner that
+reads this topic as DESIGN's arm cylinders then keeps away from the envelope, never from the
+thinner bones alone. The bare tracked bones stay visible as the joint spheres (ns ``joints``, at
+the tracked joints) and as ``/fivesix/joints``. Markers, DESIGN's conventions, a fixed set of
+``(ns, id)`` every frame, each an ADD or a ``DELETE`` (a limb, joint or reach sphere not there this
+frame; everything when nobody is there):
+
+* ns ``arm_cylinders``, id = the index of the bone's child joint (4 right upper arm, 5 right
+  forearm, 7 left upper arm, 8 left forearm): the capsule's ``CYLINDER`` from ``a`` to ``b``
+  (scale.x = scale.y = 2 r, scale.z = the length, the pose at the midpoint, its z along the bone;
+  ``b`` of a forearm is the hand's tip);
+* ns ``arm_cylinder_ends``, ids ``2 * child`` (at ``a``) and ``2 * child + 1`` (at ``b``): a
+  ``SPHERE`` of radius r at each end, so RViz shows the capsule;
+* ns ``arm_reach``, id = the missing joint's index (4 / 7: the elbow is missing, a sphere around
+  the shoulder for the whole arm; 5 / 8: the wrist, around the elbow for the forearm): one
+  ``SPHERE`` (fainter);
+* ns ``joints``, id = joint index: a ``SPHERE`` of ``joint_radius`` per joint present;
+* ns ``body``: the torso ``CUBE`` (id 0) and the head ``CYLINDER`` (id 2).
+
+``/fivesix/arm_cylinders_predicted``: the same, namespaces suffixed ``_predicted``, from the
+predicted envelope; its joint spheres at the tracker's predicted joints (at the tracked ones
+without a prediction), the torso and head grown by :func:`prediction_margin` ``max_speed *
+(horizon + latency)`` (:func:`inflate_cylinder`). The status gives ``prediction_margin_m`` (that
+growth), the mean capsule radius of each envelope (m, reach spheres included; null with nobody
+there), ``envelope_fallback`` and ``envelope_horizon_s`` (what the predicted envelope is for).
 
 MoveIt (``/collision_object``, when ``collision_objects`` is true and ``moveit_msgs`` imports;
-without it the node runs the same and logs once): one object per shape, ids
-``<collision_prefix><shape>`` (``right_upper_arm`` ... ``left_forearm``, ``torso``, ``head``),
-each one ``SolidPrimitive`` (cylinders [height, radius], the torso a box [x, y, z]) at the object
-pose: ``ADD`` on first sight (or when its size changes), ``MOVE`` after, ``REMOVE`` when the limb
-goes missing or the person is lost (a MOVE cannot reshape an object, so a per-shape object keeps
-an articulated arm exact).
+without it the node runs the same and logs once): one object per shape of the *current envelope*
+(each capsule as the flat cylinder that holds it,
+:meth:`~fivesix_tracking.tracker.envelope.Capsule.as_cylinder`: the caps pushed out by the
+radius; a reach sphere a cylinder 2 r high) and the bare torso box and head cylinder, ids
+``<collision_prefix><shape>`` (``right_upper_arm`` ... ``left_forearm``, ``right_arm_reach``,
+``right_forearm_reach``, ``left_...``, ``torso``, ``head``), each one ``SolidPrimitive``
+(cylinders [height, radius], the torso a box [x, y, z]) at the object pose: ``ADD`` on first
+sight or when its size changes (a MOVE cannot reshape an object; the envelope's radius follows
+the latency, so an arm is mostly re-added: an ADD of a known id replaces it), ``MOVE`` after,
+``REMOVE`` when the limb goes missing (or its reach sphere comes back to a bone) or the person
+is lost; a per-shape object keeps an articulated arm exact.
 
 Bad input never ends the node: a cloud with a bad field layout (no float32 x/y/z, a field beyond
 point_step), truncated data, in a frame other than ``workcell_frame`` (an empty frame_id is taken
@@ -83,7 +118,8 @@ or, when it is empty, ``body.chest`` ... ``body.left_shoulder`` ([x, y, z] m, wo
 in the params file: required (both profiles build on the subject's fixed torso); ``profile``
 (``seed`` | ``default``) and every other field of :class:`~fivesix_tracking.tracker.TrackerConfig`
 under its own name (defaults: the profile's); ``prediction_horizon`` (s), ``max_speed`` (m/s), ``max_latency`` (s),
-``joint_radius`` (m), ``min_person_points``, ``person_timeout`` (s), ``collision_objects``,
+``envelope_k_sigma``, ``envelope_body_margin`` (m), ``envelope_hand_length`` (m), ``envelope_missing``
+(``reach`` | ``drop``), ``joint_radius`` (m), ``min_person_points``, ``person_timeout`` (s), ``collision_objects``,
 ``collision_prefix``, ``diagnostics_period`` (s), ``log_throttle`` (s); ``workcell_frame`` from
 the ``/**`` block. With the params file, a command-line value must name the node to beat the
 file's ``tracker:`` block: ``--ros-args --params-file config/workcell.yaml -p
@@ -110,6 +146,9 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from ..joints import JOINT_INDEX, JOINT_NAMES, N_JOINTS, TRACKED_JOINTS
+from ..tracker.envelope import (ARMS, MISSING, Capsule, EnvelopeConfig, envelopes, inflate_cylinder, mean_radius,
+                                prediction_margin)
+from ..tracker.shapes import ARM_BONES
 from . import msgs
 from .qos import RELIABLE_QOS
 from ..warm_up import warm_up_tracker
@@ -125,8 +164,14 @@ PREDICTED_TOPIC = "/fivesix/arm_cylinders_predicted"
 STATUS_TOPIC = "/fivesix/status"
 COLLISION_TOPIC = "/collision_object"
 BODY_JOINTS = ("chest", "neck", "head", "right_shoulder", "left_shoulder")
-NS_CYLINDERS, NS_JOINTS, NS_BODY = "arm_cylinders", "joints", "body"
+NS_CYLINDERS, NS_ENDS, NS_REACH = "arm_cylinders", "arm_cylinder_ends", "arm_reach"
+NS_JOINTS, NS_BODY = "joints", "body"
 TORSO_ID, HEAD_ID = JOINT_INDEX["chest"], JOINT_INDEX["head"]
+#: marker id of each envelope capsule (module docstring): a bone's, the index of its child joint
+#: (its end spheres 2 id and 2 id + 1); a reach sphere's, the index of the missing joint
+BONE_IDS = {name: child for name, _, child in ARM_BONES}
+REACH_IDS = {**{f"{side}_arm_reach": e for side, _, e, _, _, _ in ARMS},
+             **{f"{side}_forearm_reach": w for side, _, _, w, _, _ in ARMS}}
 
 PARAMS = (
     Param("workcell_frame", "workcell", "frame of the fused cloud and of every output",
@@ -136,10 +181,21 @@ PARAMS = (
     *(Param(f"body.{j}", [], f"{j} [x, y, z] in the workcell frame (m), when body_config is empty",
             type=Parameter.Type.DOUBLE_ARRAY) for j in BODY_JOINTS),
     Param("profile", "seed", "tracker profile: seed (the thesis) or default (our best)"),
-    Param("prediction_horizon", 0.3, "the predicted envelope is for this long after publishing (s)",
+    Param("prediction_horizon", 0.3, "the predicted envelope is for this long after publishing, when the tracker "
+          "does not predict (s)",
           check=lambda v: 0 <= v <= 10, expected="seconds in [0, 10]"),
-    Param("max_speed", 1.6, "speed the predicted envelope grows by (m/s; ISO 13855 hand speed)",
+    Param("max_speed", 1.6, "hand speed the envelope grows by over the latency and, without a prediction, the "
+          "horizon (m/s; ISO 13855)",
           check=lambda v: 0 <= v <= 20, expected="m/s in [0, 20]"),
+    Param("envelope_k_sigma", 3.0, "the envelope holds this many of the tracker's joint sigmas (per axis)",
+          check=lambda v: 0 <= v <= 10, expected="a number in [0, 10]"),
+    Param("envelope_body_margin", 0.04, "the envelope's margin beyond the tracked bone's radius: sleeve, glove (m)",
+          check=lambda v: 0 <= v <= 1, expected="metres in [0, 1]"),
+    Param("envelope_hand_length", 0.12, "the forearm's envelope goes on this far past the wrist: the hand (m)",
+          check=lambda v: 0 <= v <= 1, expected="metres in [0, 1]"),
+    Param("envelope_missing", "reach", "a missing elbow or wrist: reach (a sphere of what the limb can reach "
+          "around its parent joint) or drop (the limb left out)", check=lambda v: v in MISSING,
+          expected=" or ".join(MISSING)),
     Param("max_latency", 2.0, "latency above this (s) is taken as this for the prediction, with a warning "
           "(stamps not on this clock: a bag without use_sim_time?)", check=lambda v: v > 0, expected="seconds > 0"),
     Param("joint_radius", 0.04, "radius of the joint SPHERE markers (m)",
@@ -251,22 +307,6 @@ def body_from_params(path: str, inline: dict[str, list[float]]) -> Any:
         raise ParameterError(f"parameter 'body_config': {exc}") from None
 
 
-def inflate_cylinder(a: np.ndarray, b: np.ndarray, radius: float, margin: float) -> tuple[np.ndarray, np.ndarray, float]:
-    """A cylinder grown by ``margin`` everywhere: each cap pushed ``margin`` out along the axis,
-    the radius + ``margin`` (so it holds every point within ``margin`` of the original)."""
-    a = np.asarray(a, dtype=np.float64)
-    b = np.asarray(b, dtype=np.float64)
-    d = b - a
-    n = float(np.linalg.norm(d))
-    axis = d / n if n > 0 else np.array([0.0, 0.0, 1.0])
-    return a - margin * axis, b + margin * axis, float(radius) + float(margin)
-
-
-def prediction_margin(max_speed: float, horizon_s: float, latency_s: float) -> float:
-    """How far a hand can move from what was seen until the end of the horizon (m)."""
-    return float(max_speed) * (float(horizon_s) + max(0.0, float(latency_s)))
-
-
 @dataclasses.dataclass(frozen=True)
 class Shape:
     """One collision shape: a cylinder (``dimensions`` [height, radius]) or a box ([x, y, z]) at
@@ -288,6 +328,20 @@ def cylinder_shape(name: str, a: np.ndarray, b: np.ndarray, radius: float) -> Sh
 def box_shape(name: str, centre: np.ndarray, axes: np.ndarray, half_extents: np.ndarray) -> Shape:
     return Shape(name, "box", tuple(round(2.0 * float(h), 6) for h in half_extents),
                  tuple(float(x) for x in centre), msgs.matrix_quaternion(np.asarray(axes).T))  # type: ignore[arg-type]
+
+
+def collision_shapes(capsules: Sequence[Capsule], torso: Any, head: Any) -> list[Shape]:
+    """The collision shapes of one frame: each envelope capsule as the flat cylinder that holds it
+    (:meth:`Capsule.as_cylinder`), then the torso box and the head cylinder (when given)."""
+    out = []
+    for c in capsules:
+        a, b, r = c.as_cylinder()
+        out.append(cylinder_shape(c.name, a, b, r))
+    if torso is not None:
+        out.append(box_shape("torso", torso.centre, torso.axes, torso.half_extents))
+    if head is not None:
+        out.append(cylinder_shape("head", head.a, head.b, head.radius))
+    return out
 
 
 class CollisionScene:
@@ -320,35 +374,49 @@ class CollisionScene:
         return self.update(())
 
 
-def result_markers(joints: np.ndarray, present: np.ndarray, cylinders: Sequence[Any], torso: Any, head: Any,
-                   person: bool, stamp_ns: int, frame_id: str, *, joint_radius: float, margin: float = 0.0,
+def result_markers(capsules: Sequence[Capsule], joints: np.ndarray, present: np.ndarray, torso: Any, head: Any,
+                   person: bool, stamp_ns: int, frame_id: str, *, joint_radius: float, body_margin: float = 0.0,
                    suffix: str = "", rgba: Sequence[float] = msgs.RGBA_CURRENT, topic: str = "?") -> MarkerArray:
-    """The marker array of one frame (module docstring), grown by ``margin`` (the prediction)."""
-    from ..tracker.shapes import ARM_BONES
+    """The marker array of one frame (module docstring): the envelope ``capsules``, a sphere per
+    joint present, the torso and head grown by ``body_margin``; every ``(ns, id)`` each time, a
+    DELETE for what is not there (everything when not ``person``).
 
+    Raises:
+        KeyError: a capsule name that is neither a bone nor a reach sphere of ``tracker.envelope``.
+    """
     markers = []
-    for cyl, (_, _, child) in zip(cylinders, ARM_BONES):
-        ns = NS_CYLINDERS + suffix
-        if person and cyl.present and present[child]:
-            a, b, r = inflate_cylinder(cyl.a, cyl.b, cyl.radius, margin)
-            markers.append(msgs.cylinder_marker(a, b, r, marker_id=child, ns=ns, stamp_ns=stamp_ns,
-                                                frame_id=frame_id, topic=topic, rgba=rgba))
-        else:
-            markers.append(msgs.delete_marker(child, ns, stamp_ns, frame_id, topic))
+    caps = {c.name: c for c in capsules} if person else {}
+    unknown = set(caps) - set(BONE_IDS) - set(REACH_IDS)
+    if unknown:
+        raise KeyError(f"no marker id for envelope capsule(s) {sorted(unknown)}")
+    faint = (*rgba[:3], 0.5 * rgba[3])
+    kw = dict(stamp_ns=stamp_ns, frame_id=frame_id, topic=topic)
+    for name, i in BONE_IDS.items():
+        c = caps.get(name)
+        ids = (2 * i, 2 * i + 1)
+        if c is None:
+            markers.append(msgs.delete_marker(i, NS_CYLINDERS + suffix, stamp_ns, frame_id, topic))
+            markers += [msgs.delete_marker(k, NS_ENDS + suffix, stamp_ns, frame_id, topic) for k in ids]
+            continue
+        markers.append(msgs.cylinder_marker(c.a, c.b, c.radius, marker_id=i, ns=NS_CYLINDERS + suffix, rgba=rgba, **kw))
+        markers += [msgs.sphere_marker(p, c.radius, marker_id=k, ns=NS_ENDS + suffix, rgba=rgba, **kw)
+                    for p, k in zip((c.a, c.b), ids)]
+    for name, i in REACH_IDS.items():
+        c = caps.get(name)
+        markers.append(msgs.sphere_marker(c.a, c.radius, marker_id=i, ns=NS_REACH + suffix, rgba=faint, **kw)
+                       if c is not None else msgs.delete_marker(i, NS_REACH + suffix, stamp_ns, frame_id, topic))
     for i in range(N_JOINTS):
         ns = NS_JOINTS + suffix
         if person and present[i] and np.all(np.isfinite(joints[i])):
-            markers.append(msgs.sphere_marker(joints[i], joint_radius + margin, marker_id=i, ns=ns, stamp_ns=stamp_ns,
-                                              frame_id=frame_id, topic=topic))
+            markers.append(msgs.sphere_marker(joints[i], joint_radius, marker_id=i, ns=ns, **kw))
         else:
             markers.append(msgs.delete_marker(i, ns, stamp_ns, frame_id, topic))
     ns = NS_BODY + suffix
     if person and torso is not None:
-        markers.append(msgs.box_marker(torso.centre, torso.axes, np.asarray(torso.half_extents) + margin,
-                                       marker_id=TORSO_ID, ns=ns, stamp_ns=stamp_ns, frame_id=frame_id, topic=topic))
-        a, b, r = inflate_cylinder(head.a, head.b, head.radius, margin)
-        markers.append(msgs.cylinder_marker(a, b, r, marker_id=HEAD_ID, ns=ns, stamp_ns=stamp_ns,
-                                            frame_id=frame_id, topic=topic, rgba=msgs.RGBA_BODY))
+        markers.append(msgs.box_marker(torso.centre, torso.axes, np.asarray(torso.half_extents) + body_margin,
+                                       marker_id=TORSO_ID, ns=ns, **kw))
+        a, b, r = inflate_cylinder(head.a, head.b, head.radius, body_margin)
+        markers.append(msgs.cylinder_marker(a, b, r, marker_id=HEAD_ID, ns=ns, rgba=msgs.RGBA_BODY, **kw))
     else:
         markers += [msgs.delete_marker(TORSO_ID, ns, stamp_ns, frame_id, topic),
                     msgs.delete_marker(HEAD_ID, ns, stamp_ns, frame_id, topic)]
@@ -376,6 +444,9 @@ class TrackerNode(FivesixNode):
         warm_up_kernels(self, lambda: warm_up_tracker(self.tracker))
         self.filters = [f"{side}_{joint}" for side, joint in FILTERS]
         self.frame = p.workcell_frame
+        self.envelope = EnvelopeConfig(max_speed=p.max_speed, k_sigma=p.envelope_k_sigma,
+                                       body_margin=p.envelope_body_margin, hand_length=p.envelope_hand_length,
+                                       missing=p.envelope_missing)
 
         self.pub_joints = self.create_publisher(PoseArray, JOINTS_TOPIC, RELIABLE_QOS)
         self.pub_cyl = self.create_publisher(MarkerArray, CYLINDERS_TOPIC, RELIABLE_QOS)
@@ -463,22 +534,25 @@ class TrackerNode(FivesixNode):
         frame = self.frame
 
         self.pub_joints.publish(msgs.joints_to_pose_array(joints, stamp, frame, JOINTS_TOPIC))
-        self.pub_cyl.publish(result_markers(joints, present, r.cylinders, r.shapes.torso, r.shapes.head, person,
-                                            stamp, frame, joint_radius=self.p.joint_radius, topic=CYLINDERS_TOPIC))
         latency_s = (self.now_ns() - stamp) / 1e9
         if not 0 <= latency_s <= self.p.max_latency:
             self.get_logger().warning(
                 f"{IN_TOPIC}: latency {latency_s:.3f} s outside [0, max_latency = {self.p.max_latency:g} s]: the "
                 "graph is behind (starting?) or the stamps are not on this node's clock (a bag without "
-                "use_sim_time?); the prediction uses "
+                "use_sim_time?); the envelope uses "
                 f"{min(max(latency_s, 0.0), self.p.max_latency):g} s", throttle_duration_sec=self.p.log_throttle or None)
             latency_s = min(max(latency_s, 0.0), self.p.max_latency)
-        margin = prediction_margin(self.p.max_speed, self.p.prediction_horizon, latency_s)
-        self.pub_pred.publish(result_markers(joints, present, r.cylinders, r.shapes.torso, r.shapes.head, person,
-                                             stamp, frame, joint_radius=self.p.joint_radius, margin=margin,
+        env = envelopes(r, latency_s, self.p.prediction_horizon, self.envelope)
+        current, predicted = (env.current, env.predicted) if person else ((), ())
+        margin = prediction_margin(self.p.max_speed, env.horizon_s, latency_s)
+        pred_joints = joints if r.predicted is None or not person else np.asarray(r.predicted, dtype=float)
+        self.pub_cyl.publish(result_markers(current, joints, present, r.shapes.torso, r.shapes.head, person, stamp,
+                                            frame, joint_radius=self.p.joint_radius, topic=CYLINDERS_TOPIC))
+        self.pub_pred.publish(result_markers(predicted, pred_joints, present, r.shapes.torso, r.shapes.head, person,
+                                             stamp, frame, joint_radius=self.p.joint_radius, body_margin=margin,
                                              suffix="_predicted", rgba=msgs.RGBA_PREDICTED, topic=PREDICTED_TOPIC))
         if self.pub_collision is not None:
-            self._publish_collision(self._shapes(r, present) if person else [], stamp)
+            self._publish_collision(collision_shapes(current, r.shapes.torso, r.shapes.head) if person else [], stamp)
         processing_ms = 1000.0 * (time.perf_counter() - t0)
         latency_ms = (self.now_ns() - stamp) / 1e6
         self.last = {
@@ -487,6 +561,9 @@ class TrackerNode(FivesixNode):
             "present": {n: bool(ok) for n, ok in zip(JOINT_NAMES, present)},
             "latency_ms": round(latency_ms, 2), "processing_ms": round(processing_ms, 2),
             "prediction_margin_m": round(margin, 4), "points": len(cloud), "profile": self.config.profile,
+            "envelope_radius_m": round(mean_radius(current), 4),
+            "envelope_radius_predicted_m": round(mean_radius(predicted), 4),
+            "envelope_fallback": bool(env.fallback), "envelope_horizon_s": round(float(env.horizon_s), 4),
         }
         self.pub_status.publish(msgs.json_string(self.last))
         self.last_result = r
@@ -494,16 +571,6 @@ class TrackerNode(FivesixNode):
         self.rate.add()
         self.window_latency.append(latency_ms)
         self.window_processing.append(processing_ms)
-
-    def _shapes(self, r: Any, present: np.ndarray) -> list[Shape]:
-        from ..tracker.shapes import ARM_BONES
-
-        out = [cylinder_shape(name, c.a, c.b, c.radius)
-               for c, (name, _, child) in zip(r.cylinders, ARM_BONES) if c.present and present[child]]
-        t, h = r.shapes.torso, r.shapes.head
-        out.append(box_shape("torso", t.centre, t.axes, t.half_extents))
-        out.append(cylinder_shape("head", h.a, h.b, h.radius))
-        return out
 
     def _publish_collision(self, shapes: list[Shape], stamp: int) -> None:
         assert self.pub_collision is not None
@@ -538,12 +605,10 @@ class TrackerNode(FivesixNode):
         self.get_logger().warning(f"no fused cloud for {silent:.1f} s: person lost")
         nan = np.full((N_JOINTS, 3), np.nan)
         none = np.zeros(N_JOINTS, dtype=bool)
-        r = self.last_result
-        cyl = r.cylinders if r is not None else ()
         self.pub_joints.publish(msgs.joints_to_pose_array(nan, stamp, self.frame, JOINTS_TOPIC))
-        for pub, suffix in ((self.pub_cyl, ""), (self.pub_pred, "_predicted")):
-            pub.publish(result_markers(nan, none, cyl, None, None, False, stamp, self.frame,
-                                       joint_radius=self.p.joint_radius, suffix=suffix))
+        for pub, suffix, topic in ((self.pub_cyl, "", CYLINDERS_TOPIC), (self.pub_pred, "_predicted", PREDICTED_TOPIC)):
+            pub.publish(result_markers((), nan, none, None, None, False, stamp, self.frame,
+                                       joint_radius=self.p.joint_radius, suffix=suffix, topic=topic))
         if self.pub_collision is not None:
             self._publish_collision([], stamp)
         self.last = {"node": NODE_NAME, "stamp_ns": stamp, "person": False, "event": "person_lost",
