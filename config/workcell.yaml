@@ -214,6 +214,42 @@ tracker:
     # torso_height: 0.55                # torso box height (m)
     # head_radius: 0.11                 # head cylinder radius (m)
     # seed: 0                           # random seed of the filters
+    # The default profile's own values (tracker/default_tracker.py; the seed ignores them):
+    # body_prior: false                 # true: the body above is the (fixed) torso, not estimated
+    # min_wrist_points: 15              # fewer forearm points: wrist missing
+    # proposals: 12                     # hypotheses towards cloud points one bone length away
+    # global_step_deg: 10.0             # the global search's spacing (while an arm is lost)
+    # lost_frames: 2                    # frames missing before the global search joins in
+    # top_elbows: 3                     # elbows each rooting a wrist search (joint choice)
+    # distinct_rad: 0.12                # ... at least this far apart (rad)
+    # wrist_particles: 12               # wrist hypotheses from the motion model
+    # wrist_weight: 1.0                 # forearm against upper-arm points in the joint choice
+    # refine_rounds: 1                  # joint refinement of elbow and wrist
+    # refine_samples: 10
+    # refine_sigmas: [0.08, 0.04, 0.02]
+    # max_flexion_deg: 140.0            # the forearm at most this far from the upper arm's direction
+    # own_exclusion: 1.3                # a forearm leaves its upper arm's points (x radius)
+    # bins: 3                           # bins along a bone, for empty_penalty
+    # empty_penalty: 0.0                # share of a hypothesis's points lost per empty share of bins
+    # exclusion: true                   # the second arm counts only points the first did not claim
+    # torso_claim: true                 # neither arm counts the trunk's and the head's points
+    # torso_margin: 0.01                # the trunk box: the measured trunk plus this a side (m)
+    # trunk_top: 0.06                   # ... its top above the shoulder joints (m)
+    # claim_radius: 0.8                 # an arm claims the points within this many radii
+    # resolve_order: true               # arms close: both orders tried
+    # resolve_margin: 0.1               # ... the other order when it explains this share more
+    # overlap_penalty: 1.0              # interpenetrating forearms lose up to this share
+    # prior_floor: 0.7                  # motion prior: a far hypothesis keeps this share
+    # prior_sigma: 0.35                 # ... falling off like a Gaussian of this (rad per 0.2 s)
+    # sharpness: 4.0                    # next frame's particle weights: (score / best) ** this
+    # max_angular_speed: 12.0           # rad/s
+    # measure_radius: true              # cylinder radii from circles fitted to the limbs
+    # radius_pad: 0.008                 # ... plus this (m)
+    # bone_calibration_s: 6.0           # bones and radii frozen once measured, at the latest then
+    # radius_fits: 20                   # circles fitted before the radii freeze
+    # horizon_s: 0.3                    # TrackResult.predicted this far ahead (s)
+    # torso_sigma: 0.03                 # sigma reported for the torso joints (m)
+    # min_joint_sigma: 0.02             # and at least this for the arm joints (m)
     # The protective envelope (issue 6; tracker/envelope.py): capsules around the tracked arm bones,
     # radius r_bone + envelope_body_margin + envelope_k_sigma x sigma + max_speed x latency, published
     # on /fivesix/arm_cylinders and (predicted) /fivesix/arm_cylinders_predicted.

@@ -154,24 +154,33 @@ def test_missing_arm_is_reported_and_recovered():
     assert np.nanmax(back) < 0.08
 
 
-def test_profiles_pick_parts_and_default_starts_as_seed():
+def test_profiles_pick_parts():
+    """The seed is the thesis's values and parts; the default (issue 6) its own tracker, built
+    without a body config (test_default_tracker.py tests it)."""
+    from fivesix_tracking.tracker.default_tracker import DefaultTracker
+
     seed, default = make_config("seed"), make_config("default")
     assert (seed.particles, seed.sigma_el, seed.sigma_az, seed.upper_arm, seed.forearm, seed.radius) == \
         (50, 0.2, 0.2, 0.27, 0.27, 0.05)
     assert np.allclose(np.degrees(seed.elbow_limits), [-90, 90, -90, 60])
-    assert {k: v for k, v in default.to_dict().items() if k != "profile"} == \
-        {k: v for k, v in seed.to_dict().items() if k != "profile"}
-    a = track(build_tracker(BODY, "seed", seed=1), 6, np.random.default_rng(0))
-    b = track(build_tracker(BODY, "default", seed=1), 6, np.random.default_rng(0))
-    assert all(np.array_equal(ra.hypothesis, rb.hypothesis) for (_, ra), (_, rb) in zip(a, b))
+    assert isinstance(build_tracker(BODY, "seed"), type(build_tracker(BODY, seed)))
+    assert isinstance(build_tracker(None, "default"), DefaultTracker)
+    assert isinstance(build_tracker(BODY, default), DefaultTracker)  # the body is ignored...
+    assert isinstance(build_tracker(BODY, "default", body_prior=True), DefaultTracker)  # ...unless asked for
+    with pytest.raises(TrackerConfigError, match="body"):
+        build_tracker(None, "seed")
+    with pytest.raises(TrackerConfigError, match="body_prior"):
+        build_tracker(None, "default", body_prior=True)
     assert set(PARTS) == {"seed", "default"}
 
 
 def test_overrides_and_params():
-    c = TrackerConfig.from_params({"profile": "default", "particles": 30, "motion_noise": 0.1})
-    assert (c.profile, c.particles, c.sigma_el, c.sigma_az) == ("default", 30, 0.1, 0.1)
+    c = TrackerConfig.from_params({"profile": "seed", "particles": 30, "motion_noise": 0.1})
+    assert (c.profile, c.particles, c.sigma_el, c.sigma_az) == ("seed", 30, 0.1, 0.1)
     t = build_tracker(BODY, c)
     assert len(t.filters[FILTERS[0]].particles) == 30
+    d = TrackerConfig.from_params({"profile": "default", "particles": 30, "motion_noise": 0.1})
+    assert (d.profile, d.particles, d.sigma_el, d.min_inner_points) == ("default", 30, 0.1, 20)
     assert build_tracker(BODY, "seed", particles=10).config.particles == 10
 
 

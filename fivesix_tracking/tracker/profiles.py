@@ -5,7 +5,9 @@ picks the parts (DESIGN "Profiles").
   particles around the start pose, 50 particles a filter, Gaussian motion noise 0.2 rad, 27 cm
   bones, 5 cm cylinders, likelihood = normalised inner-point counts, a minimum inner-point count
   for a missing joint, elbow limits elevation [-90, 90] deg and azimuth [-90, 60] deg.
-* ``default``: our best tracker; for now the same parts as ``seed`` (a later issue improves it).
+* ``default``: our best tracker (issue 6, :mod:`.default_tracker`): the torso estimated every
+  frame (no body config, no start pose), bone lengths measured, arms found from the data,
+  elbow and wrist chosen together, the two arms kept apart, recovery after a loss.
 
 What the thesis leaves open, and the seed's choice: the minimum inner-point count (20), the
 wrist limits ("analogous": elevation [-90, 90], azimuth [-90, 120] deg), how the start pose is
@@ -70,6 +72,42 @@ class TrackerConfig:
     torso_height: float = 0.55
     head_radius: float = 0.11
     seed: int = 0
+    # -- the default profile's parts only (the seed ignores these; default_tracker.py) ---------
+    body_prior: bool = False  # use the given body config as a fixed torso instead of estimating it
+    min_wrist_points: int = 15  # fewer forearm points (not counting its upper arm's): wrist missing
+    proposals: int = 12  # data-driven hypotheses per bone and frame (cloud points a bone length away)
+    global_step_deg: float = 10.0  # spacing of the global search over directions (elbow; wrist 1.5x)
+    lost_frames: int = 2  # frames an arm is missing before the global search joins in
+    top_elbows: int = 3  # elbows that each root a wrist search (the joint elbow+wrist choice)
+    distinct_rad: float = 0.12  # those elbows at least this far apart
+    wrist_particles: int = 12  # wrist hypotheses from the motion model for the best elbow (half for the others)
+    wrist_weight: float = 1.0  # forearm points against upper-arm points in the joint choice
+    refine_rounds: int = 1  # joint refinement of elbow and wrist: rounds of
+    refine_samples: int = 10  # ... this many perturbations of
+    refine_sigmas: tuple[float, ...] = (0.08, 0.04, 0.02)  # ... these sizes (rad), one per round
+    max_flexion_deg: float = 140.0  # the forearm at most this far from the upper arm's direction
+    own_exclusion: float = 1.3  # a forearm does not count points within this many upper-arm radii of its upper arm
+    bins: int = 3  # inner points counted in this many bins along a bone (for empty_penalty)
+    empty_penalty: float = 0.0  # a hypothesis loses this share of its points per empty share of bins
+    exclusion: bool = True  # the second arm counts only points the first did not claim
+    torso_claim: bool = True  # ... and neither arm the points of the trunk box and the head
+    torso_margin: float = 0.01  # the trunk box: the measured trunk plus this a side (m)
+    trunk_top: float = 0.06  # ... its top this far above the shoulder joints (the shoulders' tops) (m)
+    claim_radius: float = 0.8  # ... the points within this many radii of the first arm's bones
+    resolve_order: bool = True  # arms close together: both orders tried, the better pair kept
+    resolve_margin: float = 0.1  # ... the other order only when it explains this share more
+    overlap_penalty: float = 1.0  # a forearm interpenetrating the other loses up to this share
+    prior_floor: float = 0.7  # the motion prior: far from the track a hypothesis keeps this share of its score
+    prior_sigma: float = 0.35  # ... falling with the angle from the track like a Gaussian of this (rad per 0.2 s)
+    sharpness: float = 4.0  # hypotheses' weights for the next frame: (score / best) ** sharpness
+    max_angular_speed: float = 12.0  # rad/s, the bones' velocity estimate is clipped to this
+    measure_radius: bool = True  # the cylinders' radii from the limb points' distances to the tracked axes
+    radius_pad: float = 0.008  # cylinder radius = the measured limb radius plus this (m)
+    bone_calibration_s: float = 6.0  # bone lengths and radii frozen once measured, at the latest after this
+    radius_fits: int = 20  # cross-section circles fitted before the radii are frozen
+    horizon_s: float = 0.3  # TrackResult.predicted: this far ahead (s)
+    torso_sigma: float = 0.03  # position sigma reported for the torso joints (m)
+    min_joint_sigma: float = 0.02  # and at least this for the arm joints (m)
 
     def __post_init__(self) -> None:
         self._validate()
@@ -137,6 +175,36 @@ class TrackerConfig:
         number("torso_height", 0.0, strict_lo=True)
         number("head_radius", 0.0, strict_lo=True)
         integer("seed", 0)
+        for key in ("body_prior", "exclusion", "torso_claim", "measure_radius", "resolve_order"):
+            if not isinstance(getattr(self, key), bool):
+                fail(key, "true or false")
+        for key in ("min_wrist_points", "proposals", "lost_frames", "wrist_particles", "refine_rounds", "radius_fits"):
+            integer(key, 0)
+        for key in ("top_elbows", "refine_samples", "bins"):
+            integer(key, 1)
+        number("global_step_deg", 1.0, 90.0)
+        number("distinct_rad", 0.0, math.pi)
+        number("wrist_weight", 0.0)
+        sig = vector("refine_sigmas", len(tuple(self.refine_sigmas)) if isinstance(self.refine_sigmas, (tuple, list)) else -1)
+        if not all(0 < x <= math.pi for x in sig):
+            fail("refine_sigmas", "numbers in (0, pi]")
+        number("max_flexion_deg", 0.0, 180.0, strict_lo=True)
+        number("empty_penalty", 0.0, 1.0)
+        number("claim_radius", 0.0, 5.0)
+        number("own_exclusion", 0.0, 5.0)
+        number("torso_margin", -0.1, 0.1)
+        number("trunk_top", -0.2, 0.2)
+        number("overlap_penalty", 0.0, 1.0)
+        number("sharpness", 0.0)
+        number("prior_floor", 0.0, 1.0)
+        number("resolve_margin", 0.0, 1.0)
+        number("prior_sigma", 0.0, math.pi, strict_lo=True)
+        number("max_angular_speed", 0.0, strict_lo=True)
+        number("bone_calibration_s", 0.0)
+        number("radius_pad", -0.05, 0.1)
+        number("horizon_s", 0.0, 10.0)
+        number("torso_sigma", 0.0)
+        number("min_joint_sigma", 0.0)
 
     @property
     def elbow(self) -> JointLimits:
@@ -187,10 +255,24 @@ def seed_config(**overrides: Any) -> TrackerConfig:
     return TrackerConfig(**{"profile": "seed", **overrides})
 
 
+#: The default profile's values that differ from the seed's (default_tracker.py explains them).
+#: Bone lengths and radius are only the fallbacks until the torso estimator measures them.
+DEFAULT_VALUES: dict[str, Any] = {
+    "particles": 24,  # elbow hypotheses from the motion model per arm and frame
+    "upper_arm": 0.29,
+    "forearm": 0.265,
+    "min_inner_points": 20,
+    # elbows may go behind the back (action 2; the torso box keeps them out of the body), wrists
+    # anywhere the flexion limit allows
+    "elbow_limits": _limits(JointLimits.from_degrees((-90.0, 80.0), (-180.0, 60.0))),
+    "wrist_limits": _limits(JointLimits.from_degrees((-90.0, 90.0), (-180.0, 180.0))),
+}
+
+
 def default_config(**overrides: Any) -> TrackerConfig:
-    """Our best tracker's values: for now the seed's."""
+    """Our best tracker's values (:data:`DEFAULT_VALUES` over the seed's), with ``overrides``."""
     _check_keys(overrides)
-    return TrackerConfig(**{"profile": "default", **overrides})
+    return TrackerConfig(**{"profile": "default", **DEFAULT_VALUES, **overrides})
 
 
 CONFIGS: dict[str, Callable[..., TrackerConfig]] = {"seed": seed_config, "default": default_config}
@@ -228,18 +310,35 @@ def torso_constraint(config: TrackerConfig, body: BodyConfig) -> TorsoExclusion:
     return TorsoExclusion(torso_box(body, config.torso_depth, config.torso_height, margin=-config.radius))
 
 
-def default_parts(config: TrackerConfig, body: BodyConfig) -> TrackerParts:
-    """Our best tracker's parts: for now the seed's."""
-    return seed_parts(config, body)
+def seed_tracker(config: TrackerConfig, body: BodyConfig | None) -> ArmTracker:
+    """The thesis's tracker: needs the subject's body config."""
+    if body is None:
+        raise TrackerConfigError(f"tracker config: profile {config.profile!r} needs a body config "
+                                 "(the fixed chest, neck, head and shoulders of thesis 3.3.4)")
+    return ArmTracker(body, config, seed_parts(config, body))
 
 
-PARTS: dict[str, Callable[[TrackerConfig, BodyConfig], TrackerParts]] = {"seed": seed_parts, "default": default_parts}
+def default_tracker(config: TrackerConfig, body: BodyConfig | None):
+    """Our best tracker (:class:`.default_tracker.DefaultTracker`): no body config needed; a
+    given one is only used with ``body_prior``."""
+    from .default_tracker import DefaultTracker
+
+    if config.body_prior and body is None:
+        raise TrackerConfigError("tracker config: key 'body_prior' is true but no body config was given")
+    return DefaultTracker(config, body if config.body_prior else None)
 
 
-def build_tracker(body: BodyConfig, config: TrackerConfig | str = "seed", **overrides: Any) -> ArmTracker:
-    """An :class:`ArmTracker` for ``body`` from a config (or a profile name plus overrides)."""
+#: profile -> the function that composes its tracker from a config and an optional body config.
+PARTS: dict[str, Callable[[TrackerConfig, BodyConfig | None], Any]] = {"seed": seed_tracker,
+                                                                         "default": default_tracker}
+
+
+def build_tracker(body: BodyConfig | None, config: TrackerConfig | str = "seed", **overrides: Any):
+    """The tracker of a config's profile (or a profile name plus overrides): an
+    :class:`ArmTracker` for ``seed`` (``body`` required), a ``DefaultTracker`` for ``default``
+    (``body`` may be None). Raises :class:`TrackerConfigError`."""
     if isinstance(config, str):
         config = make_config(config, **overrides)
     elif overrides:
         config = config.replace(**overrides)
-    return ArmTracker(body, config, PARTS[config.profile](config, body))
+    return PARTS[config.profile](config, body)
