@@ -14,6 +14,7 @@ import json
 import os
 import time
 
+import cv2
 import numpy as np
 
 from fivesix_tracking.detection.segmenter import PersonSegmenter
@@ -27,7 +28,10 @@ def main() -> None:
     ap.add_argument("--subject", type=int, default=3)
     ap.add_argument("--action", type=int, default=2)
     ap.add_argument("--frames", type=int, default=20)
+    ap.add_argument("--cv-threads", type=int, default=1,
+                    help="OpenCV threads (default 1: a segmenter node is one of several processes on the cores)")
     a = ap.parse_args()
+    cv2.setNumThreads(a.cv_threads)
     seq = sequence(a.subject, a.action, n_frames=a.frames + 1)
     wc = Workcell(seq)
     frames = list(wc.frames())
