@@ -165,8 +165,13 @@ def track_sequence(data: SequenceData, profile: str = "seed", **overrides: Any) 
     """Run a tracker over the fused sets and line its outputs up with the ground-truth frames:
     each ground-truth frame takes the output whose stamp is nearest, within half a period; a
     frame with none is scored as not estimated."""
-    tracker = build_tracker(data.body, make_config(profile, **overrides))
-    start_ns = data.t0_ns + int(round(data.body.start_t * 1e9)) - int(0.5e9 / data.fps)
+    config = make_config(profile, **overrides)
+    # the seed (and a default told to use it) needs the hand-measured body and starts where it was
+    # measured; the default finds the body itself and starts with the sequence
+    needs_body = profile == "seed" or bool(getattr(config, "body_prior", False))
+    tracker = build_tracker(data.body if needs_body else None, config)
+    start_t = data.body.start_t if needs_body else 0.0
+    start_ns = data.t0_ns + int(round(start_t * 1e9)) - int(0.5e9 / data.fps)
     outs_t, outs_j, outs_p, outs_r = [], [], [], []
     track_s = 0.0
     for stamp, cloud in zip(data.set_stamps, data.clouds):

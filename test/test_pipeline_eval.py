@@ -85,3 +85,12 @@ def test_eval_rejects_bad_requests(tmp_path, capsys):
     assert main(["eval", "--dataset", "5six", "--particles", "0", "--frames", "2", "--subjects", "1",
                  "--actions", "1", "--cache", ""]) == 2
     assert "particles" in capsys.readouterr().err
+
+
+def test_default_profile_runs_without_the_body_config_from_the_first_frame(data):
+    seed, default = track_sequence(data, "seed"), track_sequence(data, "default")
+    assert default.scored.all()  # from the sequence's first frame: no manual start
+    assert seed.scored.sum() <= default.scored.sum()
+    r = score([data], [default])
+    assert r["frames"] > 0 and 0.0 <= r["accuracy_10cm"] <= 1.0 and r["false_rate"] == 0.0
+    assert all(res.predicted is not None for res in default.results[1:])  # it predicts: the envelopes use it

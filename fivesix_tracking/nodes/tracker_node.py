@@ -439,7 +439,12 @@ class TrackerNode(FivesixNode):
         reject_unknown_parameters(self)
         self.config = tracker_config({"profile": p.profile, **values})
         inline = {j: vars(p)[f"body.{j}"] for j in BODY_JOINTS}
-        self.body = body_from_params(p.body_config, inline)
+        # the seed (and a default with body_prior) needs the subject's body; the default finds it itself
+        needs_body = self.config.profile == "seed" or bool(getattr(self.config, "body_prior", False))
+        given = bool(p.body_config) or any(inline.values())
+        self.body = body_from_params(p.body_config, inline) if needs_body or given else None
+        if not needs_body:
+            self.body = None
         self.tracker = build_tracker(self.body, self.config)
         warm_up_kernels(self, lambda: warm_up_tracker(self.tracker))
         self.filters = [f"{side}_{joint}" for side, joint in FILTERS]
@@ -483,7 +488,8 @@ class TrackerNode(FivesixNode):
         self.create_timer(p.diagnostics_period, self.publish_diagnostics)
         self.get_logger().info(
             f"profile {self.config.profile}, {self.config.particles} particles a filter, body "
-            f"{p.body_config or 'from the body.* parameters'}; {IN_TOPIC} -> {JOINTS_TOPIC}, {CYLINDERS_TOPIC}, "
+            f"{(p.body_config or 'from the body.* parameters') if self.body is not None else 'estimated from the cloud'}"
+            f"; {IN_TOPIC} -> {JOINTS_TOPIC}, {CYLINDERS_TOPIC}, "
             f"{PREDICTED_TOPIC} (horizon {p.prediction_horizon:g} s)")
 
     def now_ns(self) -> int:
