@@ -25,7 +25,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .likelihood import PointGrid, _cell_range, _inside, inside_cylinder_reference
+from .likelihood import PointGrid, _inside, _near_cells, inside_cylinder_reference
 
 
 # ---------------------------------------------------------------------------------------------
@@ -44,6 +44,7 @@ def _count_exclusive_grid(pts, starts, origin, h, nx, ny, nz, mask, a, b, r, ea,
     cull = r + 0.8660254037844387 * h + 1e-7
     cull2 = cull * cull
     one_a, one_ea, one_eb = a.shape[0] != n_p, ea.shape[0] != n_p, eb.shape[0] != n_p
+    ranges = np.empty((64, 2), dtype=np.int64)
     for k in range(n_p):
         ka, kea, keb = 0 if one_a else k, 0 if one_ea else k, 0 if one_eb else k
         ax, ay, az = a[ka, 0], a[ka, 1], a[ka, 2]
@@ -57,43 +58,28 @@ def _count_exclusive_grid(pts, starts, origin, h, nx, ny, nz, mask, a, b, r, ea,
         el2 = ebx * ebx + eby * eby + ebz * ebz
         use_ex = er > 0.0 and el2 > 0.0
         c0 = 0
-        x0, x1 = _cell_range(min(ax, bx) - r, max(ax, bx) + r, origin[0], h, nx)
-        y0, y1 = _cell_range(min(ay, by) - r, max(ay, by) + r, origin[1], h, ny)
-        z0, z1 = _cell_range(min(az, bz) - r, max(az, bz) + r, origin[2], h, nz)
-        if x0 > x1 or y0 > y1 or z0 > z1:
-            continue
-        for ix in range(x0, x1 + 1):
-            cx = origin[0] + (ix + 0.5) * h - ax
-            for iy in range(y0, y1 + 1):
-                cy = origin[1] + (iy + 0.5) * h - ay
-                base = (ix * ny + iy) * nz
-                for iz in range(z0, z1 + 1):
-                    cz = origin[2] + (iz + 0.5) * h - az
-                    s = (cx * abx + cy * aby + cz * abz) / l2
-                    s = min(max(s, 0.0), 1.0)
-                    qx, qy, qz = cx - s * abx, cy - s * aby, cz - s * abz
-                    if qx * qx + qy * qy + qz * qz > cull2:
-                        continue
-                    for i in range(starts[base + iz], starts[base + iz + 1]):
-                        px, py, pz = pts[i, 0], pts[i, 1], pts[i, 2]
-                        # the inside test of likelihood._inside, keeping the projection
-                        dx, dy, dz = px - ax, py - ay, pz - az
-                        t = dx * abx + dy * aby + dz * abz
-                        if t < 0.0 or t > l2:
-                            continue
-                        s = t / l2
-                        qx, qy, qz = dx - s * abx, dy - s * aby, dz - s * abz
-                        if qx * qx + qy * qy + qz * qz > r2 or mask[i] != 0:
-                            continue
-                        if use_ex and _inside(px, py, pz, ex0, ey0, ez0, ebx, eby, ebz, el2, er2):
-                            continue
-                        if n_seg == 1:
-                            c0 += 1
-                        else:
-                            j = int(s * n_seg)
-                            if j >= n_seg:
-                                j = n_seg - 1
-                            out[k, j] += 1
+        ranges, m = _near_cells(starts, origin, h, nx, ny, nz, ax, ay, az, bx, by, bz, r, cull2, ranges)
+        for q in range(m):
+            for i in range(ranges[q, 0], ranges[q, 1]):
+                px, py, pz = pts[i, 0], pts[i, 1], pts[i, 2]
+                # the inside test of likelihood._inside, keeping the projection
+                dx, dy, dz = px - ax, py - ay, pz - az
+                t = dx * abx + dy * aby + dz * abz
+                if t < 0.0 or t > l2:
+                    continue
+                s = t / l2
+                qx, qy, qz = dx - s * abx, dy - s * aby, dz - s * abz
+                if qx * qx + qy * qy + qz * qz > r2 or mask[i] != 0:
+                    continue
+                if use_ex and _inside(px, py, pz, ex0, ey0, ez0, ebx, eby, ebz, el2, er2):
+                    continue
+                if n_seg == 1:
+                    c0 += 1
+                else:
+                    j = int(s * n_seg)
+                    if j >= n_seg:
+                        j = n_seg - 1
+                    out[k, j] += 1
         if n_seg == 1:
             out[k, 0] = c0
     return out
@@ -110,6 +96,7 @@ def _count_free_grid(pts, starts, origin, h, nx, ny, nz, claimed, a, b, r, ea, e
     cull = r + 0.8660254037844387 * h + 1e-7
     cull2 = cull * cull
     one_a, one_ea, one_eb = a.shape[0] != n_p, ea.shape[0] != n_p, eb.shape[0] != n_p
+    ranges = np.empty((64, 2), dtype=np.int64)
     for k in range(n_p):
         ka, kea, keb = 0 if one_a else k, 0 if one_ea else k, 0 if one_eb else k
         ax, ay, az = a[ka, 0], a[ka, 1], a[ka, 2]
@@ -122,35 +109,20 @@ def _count_free_grid(pts, starts, origin, h, nx, ny, nz, claimed, a, b, r, ea, e
         ebx, eby, ebz = eb[keb, 0] - ex0, eb[keb, 1] - ey0, eb[keb, 2] - ez0
         el2 = ebx * ebx + eby * eby + ebz * ebz
         use_ex = er > 0.0 and el2 > 0.0
-        x0, x1 = _cell_range(min(ax, bx) - r, max(ax, bx) + r, origin[0], h, nx)
-        y0, y1 = _cell_range(min(ay, by) - r, max(ay, by) + r, origin[1], h, ny)
-        z0, z1 = _cell_range(min(az, bz) - r, max(az, bz) + r, origin[2], h, nz)
-        if x0 > x1 or y0 > y1 or z0 > z1:
-            continue
+        ranges, m = _near_cells(starts, origin, h, nx, ny, nz, ax, ay, az, bx, by, bz, r, cull2, ranges)
         c = 0
-        for ix in range(x0, x1 + 1):
-            cx = origin[0] + (ix + 0.5) * h - ax
-            for iy in range(y0, y1 + 1):
-                cy = origin[1] + (iy + 0.5) * h - ay
-                base = (ix * ny + iy) * nz
-                for iz in range(z0, z1 + 1):
-                    cz = origin[2] + (iz + 0.5) * h - az
-                    s = (cx * abx + cy * aby + cz * abz) / l2
-                    s = min(max(s, 0.0), 1.0)
-                    qx, qy, qz = cx - s * abx, cy - s * aby, cz - s * abz
-                    if qx * qx + qy * qy + qz * qz > cull2:
-                        continue
-                    i0, i1 = starts[base + iz], starts[base + iz + 1]
-                    if use_ex:
-                        for i in range(i0, i1):
-                            px, py, pz = pts[i, 0], pts[i, 1], pts[i, 2]
-                            c += (_inside(px, py, pz, ax, ay, az, abx, aby, abz, l2, r2)
-                                  * (1 - _inside(px, py, pz, ex0, ey0, ez0, ebx, eby, ebz, el2, er2))
-                                  * (1 - claimed[i]))
-                    else:
-                        for i in range(i0, i1):
-                            c += _inside(pts[i, 0], pts[i, 1], pts[i, 2], ax, ay, az, abx, aby, abz, l2, r2) * (
-                                1 - claimed[i])
+        for q in range(m):
+            i0, i1 = ranges[q, 0], ranges[q, 1]
+            if use_ex:
+                for i in range(i0, i1):
+                    px, py, pz = pts[i, 0], pts[i, 1], pts[i, 2]
+                    c += (_inside(px, py, pz, ax, ay, az, abx, aby, abz, l2, r2)
+                          * (1 - _inside(px, py, pz, ex0, ey0, ez0, ebx, eby, ebz, el2, er2))
+                          * (1 - claimed[i]))
+            else:
+                for i in range(i0, i1):
+                    c += _inside(pts[i, 0], pts[i, 1], pts[i, 2], ax, ay, az, abx, aby, abz, l2, r2) * (
+                        1 - claimed[i])
         out[k] = c
     return out
 
@@ -159,6 +131,7 @@ def _count_free_grid(pts, starts, origin, h, nx, ny, nz, claimed, a, b, r, ea, e
 def _mark_inside_grid(pts, starts, origin, h, nx, ny, nz, a, b, r, mask):
     """Sets ``mask[i]`` for every point inside any cylinder a[k]-b[k] of radius r[k]."""
     cull_h = 0.8660254037844387 * h + 1e-7
+    ranges = np.empty((64, 2), dtype=np.int64)
     for k in range(b.shape[0]):
         ax, ay, az = a[k, 0], a[k, 1], a[k, 2]
         bx, by, bz = b[k, 0], b[k, 1], b[k, 2]
@@ -169,26 +142,11 @@ def _mark_inside_grid(pts, starts, origin, h, nx, ny, nz, a, b, r, mask):
             continue
         r2 = rk * rk
         cull2 = (rk + cull_h) * (rk + cull_h)
-        x0, x1 = _cell_range(min(ax, bx) - rk, max(ax, bx) + rk, origin[0], h, nx)
-        y0, y1 = _cell_range(min(ay, by) - rk, max(ay, by) + rk, origin[1], h, ny)
-        z0, z1 = _cell_range(min(az, bz) - rk, max(az, bz) + rk, origin[2], h, nz)
-        if x0 > x1 or y0 > y1 or z0 > z1:
-            continue
-        for ix in range(x0, x1 + 1):
-            cx = origin[0] + (ix + 0.5) * h - ax
-            for iy in range(y0, y1 + 1):
-                cy = origin[1] + (iy + 0.5) * h - ay
-                base = (ix * ny + iy) * nz
-                for iz in range(z0, z1 + 1):
-                    cz = origin[2] + (iz + 0.5) * h - az
-                    s = (cx * abx + cy * aby + cz * abz) / l2
-                    s = min(max(s, 0.0), 1.0)
-                    qx, qy, qz = cx - s * abx, cy - s * aby, cz - s * abz
-                    if qx * qx + qy * qy + qz * qz > cull2:
-                        continue
-                    for i in range(starts[base + iz], starts[base + iz + 1]):
-                        if mask[i] == 0 and _inside(pts[i, 0], pts[i, 1], pts[i, 2], ax, ay, az, abx, aby, abz, l2, r2):
-                            mask[i] = 1
+        ranges, m = _near_cells(starts, origin, h, nx, ny, nz, ax, ay, az, bx, by, bz, rk, cull2, ranges)
+        for q in range(m):
+            for i in range(ranges[q, 0], ranges[q, 1]):
+                if mask[i] == 0 and _inside(pts[i, 0], pts[i, 1], pts[i, 2], ax, ay, az, abx, aby, abz, l2, r2):
+                    mask[i] = 1
 
 
 @nb.njit(cache=True)

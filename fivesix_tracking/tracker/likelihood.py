@@ -146,12 +146,53 @@ def _cell_range(lo, hi, o, h, n):
 
 
 @nb.njit(cache=True)
+def _near_cells(starts, origin, h, nx, ny, nz, ax, ay, az, bx, by, bz, r, cull2, out):
+    """The cells a capsule query must visit: of the grid cells overlapping the bounding box of the
+    segment a-b grown by ``r``, those whose centre is within sqrt(``cull2``) of the segment (x, y,
+    z order), as point ranges ``out[m] = (start, end)`` of the sorted points; ``out`` grows when
+    too small. Returns (out, number of ranges). Points outside the grid were clamped into its
+    border cells, so the clamped box still visits every point that can be inside."""
+    abx, aby, abz = bx - ax, by - ay, bz - az
+    l2 = abx * abx + aby * aby + abz * abz
+    x0, x1 = _cell_range(min(ax, bx) - r, max(ax, bx) + r, origin[0], h, nx)
+    y0, y1 = _cell_range(min(ay, by) - r, max(ay, by) + r, origin[1], h, ny)
+    z0, z1 = _cell_range(min(az, bz) - r, max(az, bz) + r, origin[2], h, nz)
+    if x0 > x1 or y0 > y1 or z0 > z1 or not l2 > 0.0:
+        return out, 0
+    n_box = (x1 - x0 + 1) * (y1 - y0 + 1) * (z1 - z0 + 1)
+    if out.shape[0] < n_box:
+        out = np.empty((n_box, 2), dtype=np.int64)
+    m = 0
+    for ix in range(x0, x1 + 1):
+        cx = origin[0] + (ix + 0.5) * h - ax
+        for iy in range(y0, y1 + 1):
+            cy = origin[1] + (iy + 0.5) * h - ay
+            base = (ix * ny + iy) * nz
+            for iz in range(z0, z1 + 1):
+                # skip cells whose centre is farther from the segment than the radius plus the
+                # cell's half diagonal (plus a hair for the binning's rounding): the caller's cull2
+                cz = origin[2] + (iz + 0.5) * h - az
+                s = (cx * abx + cy * aby + cz * abz) / l2
+                s = min(max(s, 0.0), 1.0)
+                ex, ey, ez = cx - s * abx, cy - s * aby, cz - s * abz
+                if ex * ex + ey * ey + ez * ez > cull2:
+                    continue
+                i0, i1 = starts[base + iz], starts[base + iz + 1]
+                if i1 > i0:
+                    out[m, 0] = i0
+                    out[m, 1] = i1
+                    m += 1
+    return out, m
+
+
+@nb.njit(cache=True)
 def _count_grid(pts, starts, origin, h, nx, ny, nz, a, b, r):
     n_p = b.shape[0]
     out = np.zeros(n_p, dtype=np.int64)
     r2 = r * r
     cull = r + 0.8660254037844387 * h + 1e-7
     cull2 = cull * cull
+    ranges = np.empty((64, 2), dtype=np.int64)
     for k in range(n_p):
         ax, ay, az = a[k, 0], a[k, 1], a[k, 2]
         bx, by, bz = b[k, 0], b[k, 1], b[k, 2]
@@ -159,31 +200,12 @@ def _count_grid(pts, starts, origin, h, nx, ny, nz, a, b, r):
         l2 = abx * abx + aby * aby + abz * abz
         if not l2 > 0.0:
             continue
-        # Points outside the grid were clamped into its border cells, so the clamped range
-        # still visits every point that can be inside.
-        x0, x1 = _cell_range(min(ax, bx) - r, max(ax, bx) + r, origin[0], h, nx)
-        y0, y1 = _cell_range(min(ay, by) - r, max(ay, by) + r, origin[1], h, ny)
-        z0, z1 = _cell_range(min(az, bz) - r, max(az, bz) + r, origin[2], h, nz)
-        if x0 > x1 or y0 > y1 or z0 > z1:
-            continue
+        ranges, m = _near_cells(starts, origin, h, nx, ny, nz, ax, ay, az, bx, by, bz, r, cull2, ranges)
         c = 0
-        for ix in range(x0, x1 + 1):
-            cx = origin[0] + (ix + 0.5) * h - ax
-            for iy in range(y0, y1 + 1):
-                cy = origin[1] + (iy + 0.5) * h - ay
-                base = (ix * ny + iy) * nz
-                for iz in range(z0, z1 + 1):
-                    # Skip cells whose centre is farther from the axis segment than the radius
-                    # plus the cell's half diagonal (plus a hair for the binning's rounding).
-                    cz = origin[2] + (iz + 0.5) * h - az
-                    s = (cx * abx + cy * aby + cz * abz) / l2
-                    s = min(max(s, 0.0), 1.0)
-                    ex, ey, ez = cx - s * abx, cy - s * aby, cz - s * abz
-                    if ex * ex + ey * ey + ez * ez > cull2:
-                        continue
-                    for i in range(starts[base + iz], starts[base + iz + 1]):
-                        if _inside(pts[i, 0], pts[i, 1], pts[i, 2], ax, ay, az, abx, aby, abz, l2, r2):
-                            c += 1
+        for q in range(m):
+            for i in range(ranges[q, 0], ranges[q, 1]):
+                if _inside(pts[i, 0], pts[i, 1], pts[i, 2], ax, ay, az, abx, aby, abz, l2, r2):
+                    c += 1
         out[k] = c
     return out
 
