@@ -38,7 +38,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..joints import L_ELBOW, L_SHOULDER, L_WRIST, N_JOINTS, R_ELBOW, R_SHOULDER, R_WRIST
-from .shapes import ARM_BONES, ARM_RADIUS
+from .shapes import ARM_BONES, ARM_RADIUS, SegmentShape
 
 MISSING = ("reach", "drop")
 #: per arm: (name, shoulder, elbow, wrist, upper-arm bone index, forearm bone index) in ARM_BONES
@@ -49,28 +49,13 @@ ARMS: tuple[tuple[str, int, int, int, int, int], ...] = (
 
 
 @dataclass(frozen=True)
-class Capsule:
+class Capsule(SegmentShape):
     """Every point within ``radius`` of the segment ``a``-``b`` (3,) (m); a sphere if a == b."""
 
     name: str
     a: np.ndarray
     b: np.ndarray
     radius: float
-
-    @property
-    def length(self) -> float:
-        return float(np.linalg.norm(self.b - self.a))
-
-    @property
-    def centre(self) -> np.ndarray:
-        return 0.5 * (self.a + self.b)
-
-    @property
-    def axis(self) -> np.ndarray:
-        """Unit vector from ``a`` to ``b`` (+Z for a sphere)."""
-        d = self.b - self.a
-        n = np.linalg.norm(d)
-        return d / n if n > 0 else np.array([0.0, 0.0, 1.0])
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         """(N,) distance of each point to the segment (m)."""

@@ -27,16 +27,12 @@ ARM_BONES: tuple[tuple[str, int, int], ...] = (
 ARM_RADIUS = 0.05  # thesis 3.3.1.2 and 4.5.1: 10 cm wide cylinders
 
 
-@dataclass(frozen=True)
-class Cylinder:
-    """A finite cylinder: cap centres ``a``, ``b`` (3,) and ``radius`` (m); ``present`` False
-    when the tracker reports the bone's child joint missing."""
+class SegmentShape:
+    """What a shape around a segment ``a``-``b`` (3,) knows of it: length, centre, axis (the
+    cylinders of the shape model and the capsules of the protective envelope)."""
 
-    name: str
     a: np.ndarray
     b: np.ndarray
-    radius: float
-    present: bool = True
 
     @property
     def length(self) -> float:
@@ -48,10 +44,22 @@ class Cylinder:
 
     @property
     def axis(self) -> np.ndarray:
-        """Unit vector from ``a`` to ``b``."""
+        """Unit vector from ``a`` to ``b`` (+Z when they coincide)."""
         d = self.b - self.a
         n = np.linalg.norm(d)
         return d / n if n > 0 else np.array([0.0, 0.0, 1.0])
+
+
+@dataclass(frozen=True)
+class Cylinder(SegmentShape):
+    """A finite cylinder: cap centres ``a``, ``b`` (3,) and ``radius`` (m); ``present`` False
+    when the tracker reports the bone's child joint missing."""
+
+    name: str
+    a: np.ndarray
+    b: np.ndarray
+    radius: float
+    present: bool = True
 
     def contains(self, points: np.ndarray) -> np.ndarray:
         """Bool (N,): points inside (boundary included)."""
