@@ -115,7 +115,7 @@ def test_bad_requests_exit_2_with_a_message(tmp_path: Path, capsys):
 
 def test_demo_renders_detects_tracks_and_draws(tmp_path: Path, capsys):
     out = tmp_path / "demo"
-    assert main(["demo", "--out", str(out), "--frames", "8"]) == 0
+    assert main(["demo", "--offline", "--out", str(out), "--frames", "8"]) == 0
     text = capsys.readouterr().out
     assert "accuracy@10cm" in text and "fused clouds" in text
     for name in ("preview.png", "eval_frame.png", "eval_curve.png", "groundtruth.csv", "workcell.yaml"):

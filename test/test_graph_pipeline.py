@@ -296,6 +296,37 @@ def check_markers(ma: MarkerArray, joints: np.ndarray, status: dict, bare: float
             assert m.type == Marker.SPHERE and m.action == Marker.ADD
             np.testing.assert_allclose([m.pose.position.x, m.pose.position.y, m.pose.position.z], joints[i])
 
+def test_tracker_node_default_profile_needs_no_body(tmp_path):
+    doc = params_doc()
+    tr = doc["tracker"]["ros__parameters"]
+    body = body_config_from_dict({"joints": tr.pop("body")})
+    tr.pop("body_config", None)
+    tr["profile"] = "default"
+    params = tmp_path / "no_body.yaml"
+    params.write_text(yaml.safe_dump(doc))
+    start = build_tracker(body, make_config("seed")).step(np.zeros((0, 3), np.float32)).hypothesis
+    base = time.time_ns()
+    with Probe() as probe:
+        joints = probe.subscribe("/fivesix/joints", PoseArray)
+        status = probe.subscribe("/fivesix/status", String)
+        pub = probe.node.create_publisher(PointCloud2, "/fivesix/person/points", 10)
+        node = NodeProcess.module(NODES + "tracker_node", ["--params-file", str(params)], tmp_path, "tracker")
+        try:
+            probe.spin_until(lambda: pub.get_subscription_count() > 0 and all(
+                s.get_publisher_count() > 0 for s in probe.subs.values()), DEADLINE, "the tracker to match",
+                also=lambda: node.poll() is None or pytest.fail(node.stderr))
+            for k in range(4):
+                pub.publish(msgs.xyz_to_cloud(arm_cloud(start, ARM_BONES, seed=k), base + k * 200_000_000, "workcell"))
+                probe.spin_until(lambda: len(joints) == k + 1 and len(status_json(status, "tracker")) == k + 1,
+                                 DEADLINE, f"output of cloud {k}")
+        finally:
+            code = node.interrupt()
+    assert code == 0 and "Traceback" not in node.stderr, node.stderr
+    assert "body estimated from the cloud" in node.stderr
+    st = status_json(status, "tracker")
+    assert [s["stamp_ns"] for s in st] == [base + k * 200_000_000 for k in range(4)]
+    assert all(s["profile"] == "default" for s in st)
+
 
 # ------------------------------------------------------------------------------ a segmenter alone
 def test_segmenter_nodes_are_the_core_call(tmp_path):
@@ -644,35 +675,3 @@ def test_malformed_message_is_dropped(graph):
     assert re.search(r"dropped a message \(\d+ so far\): /kinect2_1/sd/image_depth_rect: (image encoding 'bgr8' "
                      r"not accepted \(expected 16UC1, mono16\)|16UC1 image is 10x10, expected 512x424)", err), err
     p.node.destroy_publisher(pub)
-
-
-def test_tracker_node_default_profile_needs_no_body(tmp_path):
-    doc = params_doc()
-    tr = doc["tracker"]["ros__parameters"]
-    body = body_config_from_dict({"joints": tr.pop("body")})
-    tr.pop("body_config", None)
-    tr["profile"] = "default"
-    params = tmp_path / "no_body.yaml"
-    params.write_text(yaml.safe_dump(doc))
-    start = build_tracker(body, make_config("seed")).step(np.zeros((0, 3), np.float32)).hypothesis
-    base = time.time_ns()
-    with Probe() as probe:
-        joints = probe.subscribe("/fivesix/joints", PoseArray)
-        status = probe.subscribe("/fivesix/status", String)
-        pub = probe.node.create_publisher(PointCloud2, "/fivesix/person/points", 10)
-        node = NodeProcess.module(NODES + "tracker_node", ["--params-file", str(params)], tmp_path, "tracker")
-        try:
-            probe.spin_until(lambda: pub.get_subscription_count() > 0 and all(
-                s.get_publisher_count() > 0 for s in probe.subs.values()), DEADLINE, "the tracker to match",
-                also=lambda: node.poll() is None or pytest.fail(node.stderr))
-            for k in range(4):
-                pub.publish(msgs.xyz_to_cloud(arm_cloud(start, ARM_BONES, seed=k), base + k * 200_000_000, "workcell"))
-                probe.spin_until(lambda: len(joints) == k + 1 and len(status_json(status, "tracker")) == k + 1,
-                                 DEADLINE, f"output of cloud {k}")
-        finally:
-            code = node.interrupt()
-    assert code == 0 and "Traceback" not in node.stderr, node.stderr
-    assert "body estimated from the cloud" in node.stderr
-    st = status_json(status, "tracker")
-    assert [s["stamp_ns"] for s in st] == [base + k * 200_000_000 for k in range(4)]
-    assert all(s["profile"] == "default" for s in st)
