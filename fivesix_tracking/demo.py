@@ -423,8 +423,9 @@ def run(args: Any) -> int:
             p = write_snapshot(out / "snapshot.png", snap["cloud"], cylinders=snap["cylinders"],
                                estimate=snap["estimate"], truth=snap["truth"],
                                title=f"{seq.name}, the frame stamped {stamp:.1f} s after the first: fused cloud "
-                                     f"({len(snap['cloud'])} points), tracked cylinders, ground truth")
-            say(f"snapshot (fused cloud, tracked cylinders, ground-truth skeleton; three views): {p}")
+                                     f"({len(snap['cloud'])} points), the arm envelope (/fivesix/arm_cylinders), "
+                                     "ground truth")
+            say(f"snapshot (fused cloud, the arm envelope, ground-truth skeleton; three views): {p}")
         except RuntimeError as exc:  # matplotlib missing
             warn(f"fivesix demo: no snapshot: {exc}")
     elif args.snapshot and r.outcome != "failed":

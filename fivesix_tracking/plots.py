@@ -129,7 +129,7 @@ def three_views(plt, cloud: np.ndarray, skeletons, *, cylinders=(), title: str =
             p, q = np.asarray(p, float), np.asarray(q, float)
             ax.add_patch(Polygon(_cylinder_outline(p[[a, b]], q[[a, b]], float(r)), closed=True,
                                  facecolor=(0.1, 0.8, 0.2, 0.25), edgecolor=(0.1, 0.6, 0.2, 0.9), lw=1,
-                                 label="tracked cylinders" if k == 0 else None))
+                                 label="arm cylinders" if k == 0 else None))
         for js_, col, lab in skeletons:
             if js_ is None:
                 continue
