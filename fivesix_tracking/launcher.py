@@ -163,27 +163,26 @@ def check_params_file(path: Path) -> None:
         raise LaunchError(f"params file {path}: expected node blocks (name: {{ros__parameters: ...}})")
 
 
-def cameras_of(params_file: Path | None) -> list[str]:
-    """Camera names from a params file's camera table, else :data:`DEFAULT_CAMERAS`."""
+def _camera_table(params_file: Path | None, key: str) -> list[str]:
+    """``key`` (``name``, ``base_name``) of every camera of a params file's table, else
+    :data:`DEFAULT_CAMERAS` (no file, or a table the nodes will reject with the reason)."""
     if params_file is not None:
         from .config import ConfigError, load_cameras
 
         try:
-            return [c.name for c in load_cameras(params_file)]
+            return [getattr(c, key) for c in load_cameras(params_file)]
         except ConfigError:
             pass
     return list(DEFAULT_CAMERAS)
+
+
+def cameras_of(params_file: Path | None) -> list[str]:
+    """Camera names from a params file's camera table, else :data:`DEFAULT_CAMERAS`."""
+    return _camera_table(params_file, "name")
 
 
 def _base_names(params_file: Path | None) -> list[str]:
-    if params_file is not None:
-        from .config import ConfigError, load_cameras
-
-        try:
-            return [c.base_name for c in load_cameras(params_file)]
-        except ConfigError:
-            pass
-    return list(DEFAULT_CAMERAS)
+    return _camera_table(params_file, "base_name")
 
 
 def bag_params(bag: Path, params_file: Path | None) -> dict[str, list[tuple[str, str]]]:

@@ -23,6 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from .kinematics import bone_crosses_box
+
 GOLDEN_ANGLE = np.pi * (3.0 - np.sqrt(5.0))
 
 
@@ -162,20 +164,8 @@ def _place_bones(d, parents, frame, length, lim, ref, cos_flex, centre, axes, ha
             if dx * ref[kr, 0] + dy * ref[kr, 1] + dz * ref[kr, 2] < cos_flex:
                 ok[i] = False
                 continue
-        if half[0] > 0.0:
-            for f in fractions:
-                inside = True
-                for a in range(3):
-                    loc = 0.0
-                    for b in range(3):
-                        p = parents[kp, b] + f * (child[i, b] - parents[kp, b])
-                        loc += (p - centre[b]) * axes[a, b]
-                    if abs(loc) > half[a]:
-                        inside = False
-                        break
-                if inside:
-                    ok[i] = False
-                    break
+        if half[0] > 0.0 and bone_crosses_box(parents, kp, child, i, fractions, centre, axes, half):
+            ok[i] = False
     return ok, child
 
 

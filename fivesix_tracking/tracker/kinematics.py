@@ -220,22 +220,30 @@ class TorsoExclusion(Constraint):
 
 
 @njit(cache=True)
+def bone_crosses_box(parents, kp, child, i, fractions, centre, axes, half):
+    """Whether a point at one of ``fractions`` of the bone ``parents[kp]`` -> ``child[i]`` lies in
+    the oriented box (``centre``, rows of ``axes``, ``half`` extents)."""
+    for f in fractions:
+        inside = True
+        for a in range(3):
+            loc = 0.0
+            for d in range(3):
+                p = parents[kp, d] + f * (child[i, d] - parents[kp, d])
+                loc += (p - centre[d]) * axes[a, d]
+            if abs(loc) > half[a]:
+                inside = False
+                break
+        if inside:
+            return True
+    return False
+
+
+@njit(cache=True)
 def _outside_box(parent, child, fractions, centre, axes, half):
     """Bool (P,): no point at ``fractions`` of the bone parent -> child inside the oriented box."""
     n = child.shape[0]
     out = np.ones(n, dtype=np.bool_)
     for i in range(n):
-        for f in fractions:
-            inside = True
-            for a in range(3):
-                loc = 0.0
-                for d in range(3):
-                    p = parent[i, d] + f * (child[i, d] - parent[i, d])
-                    loc += (p - centre[d]) * axes[a, d]
-                if abs(loc) > half[a]:
-                    inside = False
-                    break
-            if inside:
-                out[i] = False
-                break
+        if bone_crosses_box(parent, i, child, i, fractions, centre, axes, half):
+            out[i] = False
     return out
