@@ -21,7 +21,7 @@ from .joints import N_JOINTS
 from .metrics import TrackingMetrics
 from .pipeline import DetectionPipeline, events_from_bag, events_from_frames
 from .tracker.body_config import BodyConfig, body_config_from_dict, load_body_config
-from .tracker.profiles import build_tracker, make_config
+from .tracker.profiles import build_tracker, make_config, needs_body
 
 
 @dataclass
@@ -166,11 +166,11 @@ def track_sequence(data: SequenceData, profile: str = "seed", **overrides: Any) 
     each ground-truth frame takes the output whose stamp is nearest, within half a period; a
     frame with none is scored as not estimated."""
     config = make_config(profile, **overrides)
-    # the seed (and a default told to use it) needs the hand-measured body and starts where it was
-    # measured; the default finds the body itself and starts with the sequence
-    needs_body = profile == "seed" or bool(getattr(config, "body_prior", False))
-    tracker = build_tracker(data.body if needs_body else None, config)
-    start_t = data.body.start_t if needs_body else 0.0
+    # the seed starts where its hand-measured body was measured; the default finds the body
+    # itself and starts with the sequence
+    body = data.body if needs_body(config) else None
+    tracker = build_tracker(body, config)
+    start_t = body.start_t if body is not None else 0.0
     start_ns = data.t0_ns + int(round(start_t * 1e9)) - int(0.5e9 / data.fps)
     outs_t, outs_j, outs_p, outs_r = [], [], [], []
     track_s = 0.0

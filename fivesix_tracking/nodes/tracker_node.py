@@ -433,18 +433,18 @@ class TrackerNode(FivesixNode):
                  **kwargs: Any) -> None:
         super().__init__(NODE_NAME, context=context, cli_args=cli_args, **kwargs)
         from ..tracker import FILTERS, build_tracker
+        from ..tracker.profiles import needs_body
 
         self.p = p = self.declare_params(PARAMS)
         values = vars(self.declare_params(tracker_params(p.profile)))
         reject_unknown_parameters(self)
         self.config = tracker_config({"profile": p.profile, **values})
         inline = {j: vars(p)[f"body.{j}"] for j in BODY_JOINTS}
-        # the seed (and a default with body_prior) needs the subject's body; the default finds it itself
-        needs_body = self.config.profile == "seed" or bool(getattr(self.config, "body_prior", False))
+        # the seed (and a default with body_prior) needs the subject's body; the default finds it
+        # itself, but a body given to it is still checked, so a broken file fails at start-up
         given = bool(p.body_config) or any(inline.values())
-        self.body = body_from_params(p.body_config, inline) if needs_body or given else None
-        if not needs_body:
-            self.body = None
+        body = body_from_params(p.body_config, inline) if needs_body(self.config) or given else None
+        self.body = body if needs_body(self.config) else None
         self.tracker = build_tracker(self.body, self.config)
         warm_up_kernels(self, lambda: warm_up_tracker(self.tracker))
         self.filters = [f"{side}_{joint}" for side, joint in FILTERS]

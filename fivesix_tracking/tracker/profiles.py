@@ -318,6 +318,12 @@ def seed_tracker(config: TrackerConfig, body: BodyConfig | None) -> ArmTracker:
     return ArmTracker(body, config, seed_parts(config, body))
 
 
+def needs_body(config: TrackerConfig) -> bool:
+    """Whether the config's tracker takes the hand-measured body config (and starts where it was
+    measured): the seed always, the default only with ``body_prior``."""
+    return config.profile == "seed" or bool(config.body_prior)
+
+
 def default_tracker(config: TrackerConfig, body: BodyConfig | None):
     """Our best tracker (:class:`.default_tracker.DefaultTracker`): no body config needed; a
     given one is only used with ``body_prior``."""
