@@ -482,20 +482,21 @@ def _voxel_accumulate(p, R, t, inv, tkeys, tidx, acc, slots, occupied):
 
 
 @njit(cache=True)
-def _voxel_extract(acc, slots, tkeys, n, out):
-    """The centroids of rows 0..n-1 into ``out`` (when given: ``out.shape[0] == n``); the rows
-    and their table slots are cleared for the next use."""
+def _voxel_extract(acc, slots, tkeys, n):
+    """The centroids (n, 3) float32 of rows 0..n-1; the rows and their table slots are cleared
+    for the next use."""
+    out = np.empty((n, 3), dtype=np.float32)
     for v in range(n):
         c = acc[v, 3]
-        if out.shape[0] == n:
-            out[v, 0] = acc[v, 0] / c
-            out[v, 1] = acc[v, 1] / c
-            out[v, 2] = acc[v, 2] / c
+        out[v, 0] = acc[v, 0] / c
+        out[v, 1] = acc[v, 1] / c
+        out[v, 2] = acc[v, 2] / c
         acc[v, 0] = 0.0
         acc[v, 1] = 0.0
         acc[v, 2] = 0.0
         acc[v, 3] = 0.0
         tkeys[slots[v]] = _EMPTY
+    return out
 
 
 _I3 = np.eye(3, dtype=np.float64)
@@ -533,11 +534,9 @@ class VoxelTable:
                 if not ok:
                     break
                 counts[name] = int(added)
-            out = np.empty((occupied if ok else 0, 3), dtype=np.float32)
-            _voxel_extract(self.acc, self.slots, self.tkeys, occupied, out)
             if ok:
-                return out, counts
-            self._alloc(4 * self.acc.shape[0])
+                return _voxel_extract(self.acc, self.slots, self.tkeys, occupied), counts
+            self._alloc(4 * self.acc.shape[0])  # fresh, empty arrays: nothing to clear
 
 
 def _voxelise(items, voxel_m: float, table: VoxelTable | None = None):
