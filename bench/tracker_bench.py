@@ -43,6 +43,17 @@ def main() -> None:
                 cpu.append(1000 * (time.process_time() - c0))
         for key, v in (("ms_per_frame", ms), ("cpu_ms_per_frame", cpu)):
             out[key][str(n)] = {"median": round(float(np.median(v)), 2), "p90": round(float(np.percentile(v, 90)), 2)}
+    # the default profile's joint predictor alone (its Kalman filters): one update + one 0.3 s prediction
+    from fivesix_tracking.joints import N_JOINTS
+    from fivesix_tracking.tracker.prediction import JointPredictor
+
+    pred = JointPredictor()
+    z = data.gt_joints[:, :N_JOINTS]
+    t0 = time.perf_counter()
+    for i in range(2000):
+        pred.update(i * 33_333_333, z[i % len(z)], np.ones(N_JOINTS, bool))
+        pred.predict(0.3)
+    out["predictor_us_per_update"] = round(1e6 * (time.perf_counter() - t0) / 2000, 1)
     out["load_average_1min"] = round(os.getloadavg()[0], 2)
     print(json.dumps(out, indent=1))
 

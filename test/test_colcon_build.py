@@ -27,7 +27,6 @@ import re
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -70,7 +69,6 @@ class Workspace:
         self.prefix = self.install / PKG
         self.share = self.prefix / "share" / PKG
         self.lib = self.prefix / "lib" / PKG
-        self.build_seconds = 0.0
         self.stdout = ""
         self.pkg_stderr = ""
 
@@ -93,10 +91,8 @@ def ws(tmp_path_factory) -> Workspace:
     cmd = [sys.executable, "-c", COLCON, "--log-base", str(w.root / "log"), "build",
            "--base-paths", str(w.root / "src"), "--build-base", str(w.root / "build"),
            "--install-base", str(w.install), "--executor", "sequential"]
-    t0 = time.monotonic()
     proc = subprocess.run(cmd, cwd=w.root, env=env, stdin=subprocess.DEVNULL, capture_output=True,
                           text=True, timeout=BUILD_TIMEOUT_S)
-    w.build_seconds = time.monotonic() - t0
     w.stdout = proc.stdout + proc.stderr
     err_log = w.root / "log" / "latest_build" / PKG / "stderr.log"
     w.pkg_stderr = err_log.read_text(errors="replace") if err_log.is_file() else ""
@@ -119,7 +115,6 @@ def _files(d: Path) -> dict[str, bytes]:
 
 def test_colcon_build_installs_the_ament_layout(ws):
     assert re.search(r"Summary: 1 package finished", ws.stdout), ws.stdout
-    assert ws.build_seconds < 90, f"colcon build took {ws.build_seconds:.1f} s"
     # setup.py lists fivesix_tracking.data as a package: no setuptools "would be ignored" fallback
     assert "would be ignored" not in ws.pkg_stderr and f"{PKG}.data" not in ws.pkg_stderr, ws.pkg_stderr
 

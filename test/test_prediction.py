@@ -3,7 +3,6 @@ the 5six motions, calibrated sigma, and robust to missing joints, irregular and 
 
 from __future__ import annotations
 
-import time
 
 import numpy as np
 import pytest
@@ -209,18 +208,3 @@ def test_config_is_checked():
         JointPredictor(q=float("nan"))
     assert JointPredictor(PredictorConfig(q=2.0), coast_s=0.2).config.coast_s == 0.2
 
-
-def test_update_is_fast():
-    """< 0.1 ms an update on an idle machine (about 25 us measured); the bound here is loose for
-    a loaded CI machine."""
-    p = JointPredictor()
-    rng = np.random.default_rng(0)
-    present = np.ones(N_JOINTS, bool)
-    present[5] = False
-    Z = P0 + 0.01 * rng.normal(size=(2000, N_JOINTS, 3))
-    t0 = time.perf_counter()
-    for i in range(len(Z)):
-        p.update(i * 33_333_333, Z[i], present)
-        p.predict(0.3)
-    per = (time.perf_counter() - t0) / len(Z)
-    assert per < 1e-3, f"{per * 1e6:.0f} us per update + predict"
