@@ -161,15 +161,17 @@ class TrackOutput:
     results: list = field(default_factory=list)  # the tracker's TrackResults, in stamp order (envelopes)
 
 
-def track_sequence(data: SequenceData, profile: str = "seed", **overrides: Any) -> TrackOutput:
+def track_sequence(data: SequenceData, profile: str = "seed", tracker: Any = None, **overrides: Any) -> TrackOutput:
     """Run a tracker over the fused sets and line its outputs up with the ground-truth frames:
     each ground-truth frame takes the output whose stamp is nearest, within half a period; a
-    frame with none is scored as not estimated."""
+    frame with none is scored as not estimated. ``tracker``: one built by the caller (of
+    ``profile``'s kind, e.g. with its own torso source), instead of ``build_tracker``'s."""
     config = make_config(profile, **overrides)
     # the seed starts where its hand-measured body was measured; the default finds the body
     # itself and starts with the sequence
     body = data.body if needs_body(config) else None
-    tracker = build_tracker(body, config)
+    if tracker is None:
+        tracker = build_tracker(body, config)
     start_t = body.start_t if body is not None else 0.0
     start_ns = data.t0_ns + int(round(start_t * 1e9)) - int(0.5e9 / data.fps)
     outs_t, outs_j, outs_p, outs_r = [], [], [], []

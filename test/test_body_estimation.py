@@ -401,3 +401,37 @@ def test_rendered_sequence():
     assert n >= 6
     assert abs(s.upper_arm - 0.36) < 0.02
     assert T.bones.estimate()["measured"]["upper_arm"]
+
+
+@pytest.mark.parametrize("start_deg", [85.0, -70.0, 50.0])
+def test_a_track_turned_away_from_the_data_comes_back(start_deg):
+    """A first frame that put the yaw far off (in the 5six data: a first set seen by one or two
+    cameras) must not hold the track there: a chest section wider than deep overrules the
+    prediction's shoulder line, and the side is then chosen as without a prior (the table's:
+    +X). Without the overrule the search near the prediction drifted on round (to 180 degrees:
+    arms tracked mirrored)."""
+    H = 1.75
+    rng = np.random.default_rng(3)
+    T = be.TorsoTracker()
+    start = math.radians(start_deg)
+    T.update(body_cloud(body_joints(H, pose="down", yaw=start), H, yaw=start, rng=rng, density=3000.0), 0)
+    assert _yaw_err(T.state.yaw, start) < math.radians(10.0)
+    errs = []
+    for k in range(1, 10):
+        j = body_joints(H, pose="down")
+        s = T.update(body_cloud(j, H, rng=rng, density=3000.0), int(k * 0.2e9))
+        errs.append(math.degrees(_yaw_err(s.yaw, 0.0)))
+    assert max(errs[2:]) < 6.0, errs
+
+
+def test_section_overrules_a_far_prior_only():
+    """The prior's shoulder line is searched near when it is near the section's long axis."""
+    H = 1.75
+    j = body_joints(H, pose="down")
+    cloud = body_cloud(j, H)
+    s = be.estimate_torso(cloud)
+    for off_deg, overruled in ((10.0, False), (60.0, True), (-80.0, True)):
+        diag = {}
+        s2 = be.estimate_torso(cloud, prior=s.moved(yaw=math.radians(off_deg)), diag=diag)
+        assert diag["prior_overruled"] is overruled
+        assert _yaw_err(s2.yaw, 0.0) < math.radians(6.0)

@@ -837,6 +837,13 @@ class EstimatorSettings:
     lean_limits: tuple[float, float] = (math.radians(-15.0), math.radians(50.0))
     chest_band: tuple[float, float] = (0.25, 0.08)  # the chest slice: this far below the shoulders
     min_aspect: float = 1.12  # a rounder chest section does not give the shoulder line
+    # a section at least this elongated overrules a prior whose shoulder line is more than
+    # ``overrule_gap`` off its long axis (a track that turned away from the data keeps turning)
+    overrule_aspect: float = 1.2
+    overrule_gap: float = math.radians(35.0)
+    # a shoulder line more than this off the prior's: its side is chosen as without a prior
+    side_gap: float = math.radians(60.0)
+    walking_speed: float = 0.4  # m/s: faster than this the person faces the way they walk
 
 
 DEFAULT_SETTINGS = EstimatorSettings()
@@ -1096,15 +1103,18 @@ def estimate_torso(cloud: np.ndarray, prior: TorsoState | None = None, arm_point
         centre = c0 + ell.centre
         major = ell.axes[0]
         yaw_e = math.atan2(-major[0], major[1]) % math.pi  # major = left: forward = left x up
-        if prior is not None:
+        overruled = prior is not None and ell.aspect >= st.overrule_aspect and \
+            _line_gap(prior.yaw, yaw_e) > st.overrule_gap
+        if prior is not None and not overruled:
             yaw0, span = prior.yaw % math.pi, st.prior_yaw_window
         elif ell.aspect >= st.min_aspect:
             yaw0, span = yaw_e, math.radians(24.0)
         else:
             yaw0, span = 0.5 * math.pi, 0.5 * math.pi
+        diag["prior_overruled"] = overruled
         if len(ell.inner) >= 20:
             yaw_line, shift, share = sagittal_yaw(ell.inner, yaw0, span)
-            if _depth_exceeds_width(ell.inner, yaw_line, 1.0 if prior is None else 1.25):
+            if _depth_exceeds_width(ell.inner, yaw_line, 1.0 if prior is None or overruled else 1.25):
                 # a section is mirror-symmetric about both its axes: the sagittal one is the short one
                 yaw_line, shift, share = sagittal_yaw(ell.inner, yaw_line + 0.5 * math.pi, math.radians(12.0))
             centre = centre + shift * np.array([-math.sin(yaw_line), math.cos(yaw_line)])
@@ -1136,7 +1146,7 @@ def estimate_torso(cloud: np.ndarray, prior: TorsoState | None = None, arm_point
         else:
             return None
     diag.update(strip=line)
-    yaw, _ = _choose_yaw(yaw_line, prior, centre)
+    yaw, _ = _choose_yaw(yaw_line, prior, centre, st)
     f0 = np.array([math.cos(yaw), math.sin(yaw)])
     if ell is not None:
         centre = centre - st.section_bias * f0
@@ -1195,14 +1205,27 @@ def _depth_exceeds_width(pts: np.ndarray, yaw: float, factor: float = 1.0) -> bo
     return bool(d > factor * w)
 
 
-def _choose_yaw(yaw_line: float, prior: TorsoState | None, centre: np.ndarray) -> tuple[float, bool]:
+def _line_gap(a: float, b: float) -> float:
+    """The angle between two lines of directions ``a`` and ``b`` (mod pi), 0..pi/2."""
+    return abs(wrap_angle(2.0 * (a - b))) / 2.0
+
+
+def _choose_yaw(yaw_line: float, prior: TorsoState | None, centre: np.ndarray,
+                st: EstimatorSettings = DEFAULT_SETTINGS) -> tuple[float, bool]:
     """Of the two directions perpendicular to the shoulder line (``yaw_line`` mod pi): the
-    prior's side; without a prior, the side of the table (+X), unless the shoulder line runs
-    within 20 degrees of X (walking along the table, action 6), when the side towards the
-    station (the workcell's origin) is taken. Returns (yaw, whether it is ``yaw_line`` + pi)."""
+    prior's side, if the line is within ``side_gap`` of the prior's (else the prior says
+    nothing about the side: it is the one a track that turned away from the data ended on);
+    else the way the person walks, faster than ``walking_speed``; else the side of the table
+    (+X), unless the shoulder line runs within 20 degrees of X (walking along the table,
+    action 6), when the side towards the station (the workcell's origin) is taken.
+    Returns (yaw, whether it is ``yaw_line`` + pi)."""
     cands = (wrap_angle(yaw_line), wrap_angle(yaw_line + math.pi))
-    if prior is not None:
+    if prior is not None and _line_gap(yaw_line, prior.yaw) <= st.side_gap:
         k = int(abs(wrap_angle(cands[1] - prior.yaw)) < abs(wrap_angle(cands[0] - prior.yaw)))
+        return cands[k], bool(k)
+    v = np.asarray(prior.velocity[:2], float) if prior is not None else np.zeros(2)
+    if np.linalg.norm(v) > st.walking_speed:
+        k = int(math.cos(cands[1]) * v[0] + math.sin(cands[1]) * v[1] > math.cos(cands[0]) * v[0] + math.sin(cands[0]) * v[1])
         return cands[k], bool(k)
     c0, c1 = math.cos(cands[0]), math.cos(cands[1])
     to_station = -np.asarray(centre, float)
@@ -1678,7 +1701,7 @@ class TorsoTracker:
         self._counts.append(n_pts)
         typical = float(np.median(self._counts))
         weight = float(np.clip(n_pts / max(0.7 * typical, 1.0), 0.25, 1.0))
-        self._filter(est, stamp_ns, first=prior is None, weight=weight)
+        self._filter(est, stamp_ns, first=prior is None, weight=weight, turned=bool(diag.get("prior_overruled")))
         self._collect_dims(est, stamp_ns, diag.get("shoulder_end"))
         state = self._compose(est, stamp_ns)
         if self._first_ns is None:
@@ -1706,7 +1729,11 @@ class TorsoTracker:
         """The gain of a first-order smoother with time constant ``tau`` for a step ``dt``."""
         return 1.0 - math.exp(-dt / max(tau, 1e-6))
 
-    def _filter(self, est: TorsoState, stamp_ns: int, first: bool, weight: float = 1.0) -> None:
+    def _filter(self, est: TorsoState, stamp_ns: int, first: bool, weight: float = 1.0, turned: bool = False) -> None:
+        """One step of the filters; ``turned``: the section overruled the prediction's yaw (the
+        track had turned away from the data): the yaw starts again from the measurement."""
+        if turned and not first and self._last_ns is not None:
+            self._yaw, self._w, self._yaw_outliers = est.yaw, 0.0, 0
         if first or self._last_ns is None:
             self._xy, self._v = est.chest[:2].copy(), np.zeros(2)
             self._z, self._yaw, self._w, self._lean = float(est.chest[2]), est.yaw, 0.0, est.lean
