@@ -76,7 +76,7 @@ ARM_RADIUS_PRIOR = 0.045  # m, a sleeved upper arm / forearm average
 # of the upper arm's seen radii beyond the elbow joint, and the 98th percentile of a hand's
 # points this far short of the finger tips.
 ELBOW_RADII = 1.3
-HAND_TIP_UNSEEN = 0.015  # m
+HAND_TIP_UNSEEN = 0.035  # m: the visible forearm and hand end this far short of the finger tips (measured: bench/torso_bench.py)
 
 MIN_HEIGHT, MAX_HEIGHT = 1.2, 2.2  # what counts as a standing person (m)
 MIN_PERSON_POINTS = 300
