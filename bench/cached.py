@@ -24,3 +24,25 @@ def cached_dataset(subjects=None, actions=None, cache_dir: str = ".cache/fused",
         datas.append(d)
         print(f"{seq.name}: {len(d.clouds)} fused sets", file=sys.stderr, flush=True)
     return datas
+
+
+def cached_variants(seqs, camera_sets: list, cache_dir: str = ".cache/fused") -> list[list[SequenceData]]:
+    """For each sequence, its SequenceData once per camera set of ``camera_sets`` (a list of
+    camera names, or None: all), from the cache where it holds them; the missing ones detected
+    with the sequence rendered once (``detect_sequence_variants``) and cached."""
+    from fivesix_tracking.evaluation import detect_sequence_variants
+
+    cache = FusedCache(cache_dir)
+    out = []
+    for seq in seqs:
+        keys = [cache.key(seq, cams, None) for cams in camera_sets]
+        got = [cache.load(k) for k in keys]
+        missing = [i for i, d in enumerate(got) if d is None]
+        if missing:
+            fresh = detect_sequence_variants(seq, [camera_sets[i] for i in missing])
+            for i, d in zip(missing, fresh):
+                cache.save(keys[i], d)
+                got[i] = d
+        out.append(got)
+        print(f"{seq.name}: {[len(d.clouds) for d in got]} fused sets", file=sys.stderr, flush=True)
+    return out

@@ -68,6 +68,13 @@ def _camera_configs_for(wc) -> list[CameraConfig]:
 def detect_sequence(seq, rig=None, cameras: Iterable[str] | None = None, detection: dict | None = None,
                     progress=None, singles: bool = False) -> SequenceData:
     """Render ``seq`` frame by frame in memory and run sync, segmentation and fusion on it."""
+    return detect_sequence_variants(seq, [cameras], rig, detection, progress, singles)[0]
+
+
+def detect_sequence_variants(seq, camera_sets: list, rig=None, detection: dict | None = None, progress=None,
+                             singles: bool = False) -> list[SequenceData]:
+    """:func:`detect_sequence` once per entry of ``camera_sets`` (each a list of camera names,
+    or None: all), the sequence rendered only once."""
     from .containment import ArmSurfaceCollector
     from .synth.output import measured_body
     from .synth.timing import EPOCH_NS
@@ -75,9 +82,9 @@ def detect_sequence(seq, rig=None, cameras: Iterable[str] | None = None, detecti
 
     wc = Workcell(seq, rig)
     cams = _camera_configs_for(wc)
-    pipe = DetectionPipeline(cams, fps=seq.fps, detection=detection, use=cameras, singles=singles)
+    pipes = [DetectionPipeline(cams, fps=seq.fps, detection=detection, use=c, singles=singles) for c in camera_sets]
     gt = []
-    sets = []
+    sets: list[list] = [[] for _ in pipes]
     arms = ArmSurfaceCollector(wc)
 
     def frames():
@@ -89,23 +96,29 @@ def detect_sequence(seq, rig=None, cameras: Iterable[str] | None = None, detecti
             yield f
 
     for ev in events_from_frames(frames()):
-        sets.extend(pipe.feed(ev))
-    sets.extend(pipe.flush())
+        for pipe, out in zip(pipes, sets):
+            out.extend(pipe.feed(ev))
+    for pipe, out in zip(pipes, sets):
+        out.extend(pipe.flush())
     body = body_config_from_dict(measured_body(wc), f"sequence {seq.name}")
-    stage = pipe.times.ms()
-    stage["render"] = round(1000.0 * wc.render_s / max(len(gt), 1), 2)
-    return SequenceData(
-        name=seq.name, groups={"subject": seq.meta.get("subject"), "action": seq.meta.get("action"),
-                               "sequence": seq.name},
-        fps=seq.fps, t0_ns=EPOCH_NS,
-        set_stamps=np.array([s.stamp_ns for s in sets], dtype=np.int64),
-        clouds=[s.points for s in sets], cameras_in_set=[s.cameras for s in sets],
-        gt_t=np.array([f.t for f in gt]), gt_stamp=np.array([f.stamp_ns for f in gt], dtype=np.int64),
-        gt_joints=np.stack([f.joints for f in gt]) if gt else np.zeros((0, N_JOINTS, 3)),
-        gt_observed=np.stack([f.observed for f in gt]) if gt else np.zeros((0, N_JOINTS), bool),
-        body=body, stage_ms=stage,
-        singles={c: [s.singles.get(c, np.zeros((0, 3), np.float32)) for s in sets] for c in pipe.cameras}
-        if singles else {}, arm_surface=arms.result())
+    surface = arms.result()
+    datas = []
+    for pipe, out in zip(pipes, sets):
+        stage = pipe.times.ms()
+        stage["render"] = round(1000.0 * wc.render_s / max(len(gt), 1), 2)
+        datas.append(SequenceData(
+            name=seq.name, groups={"subject": seq.meta.get("subject"), "action": seq.meta.get("action"),
+                                   "sequence": seq.name},
+            fps=seq.fps, t0_ns=EPOCH_NS,
+            set_stamps=np.array([s.stamp_ns for s in out], dtype=np.int64),
+            clouds=[s.points for s in out], cameras_in_set=[s.cameras for s in out],
+            gt_t=np.array([f.t for f in gt]), gt_stamp=np.array([f.stamp_ns for f in gt], dtype=np.int64),
+            gt_joints=np.stack([f.joints for f in gt]) if gt else np.zeros((0, N_JOINTS, 3)),
+            gt_observed=np.stack([f.observed for f in gt]) if gt else np.zeros((0, N_JOINTS), bool),
+            body=body, stage_ms=stage,
+            singles={c: [s.singles.get(c, np.zeros((0, 3), np.float32)) for s in out] for c in pipe.cameras}
+            if singles else {}, arm_surface=surface))
+    return datas
 
 
 @dataclass(frozen=True)

@@ -94,3 +94,19 @@ def test_default_profile_runs_without_the_body_config_from_the_first_frame(data)
     r = score([data], [default])
     assert r["frames"] > 0 and 0.0 <= r["accuracy_10cm"] <= 1.0 and r["false_rate"] == 0.0
     assert all(res.predicted is not None for res in default.results[1:])  # it predicts: the envelopes use it
+
+
+def test_variants_render_once_and_equal_separate_runs():
+    """detect_sequence_variants: each camera set's fused clouds as detect_sequence gives them."""
+    from fivesix_tracking.evaluation import detect_sequence_variants
+
+    seq = sequence(2, 3)
+    seq.n_frames = 4
+    three = ["kinect2_1", "kinect2_2", "kinect2_4"]
+    both = detect_sequence_variants(seq, [None, three])
+    for got, cams in zip(both, (None, three)):
+        want = detect_sequence(seq, cameras=cams)
+        assert np.array_equal(got.set_stamps, want.set_stamps)
+        assert got.cameras_in_set == want.cameras_in_set
+        assert all(np.array_equal(a, b) for a, b in zip(got.clouds, want.clouds))
+    assert all("kinect2_3" not in c for c in both[1].cameras_in_set)
