@@ -133,7 +133,7 @@ def cmd_demo_offline(args: argparse.Namespace) -> int:
     from .evaluation import detect_bag, score, track_sequence
 
     data = detect_bag(out)
-    res = track_sequence(data, "seed")
+    res = track_sequence(data, args.profile or "seed")
     r = score([data], [res])
     print(f"detection + seed tracker on {out / 'bag'}: {len(data.clouds)} fused clouds "
           f"(median {int(np.median([len(c) for c in data.clouds]))} points), "
@@ -144,10 +144,10 @@ def cmd_demo_offline(args: argparse.Namespace) -> int:
     if args.preview:
         from .plots import write_eval_plots
 
-        r["profile"] = "seed"
+        r["profile"] = args.profile or "seed"
         paths = write_eval_plots(r, [data], [res], out / "eval")
         print(f"figures: {', '.join(paths)}")
-    print("The live node graph: `fivesix demo` without --offline. Not yet: the default tracker (issue 6).")
+    print("The live node graph: `fivesix demo` without --offline.")
     return 0
 
 
@@ -360,6 +360,8 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--offline", action="store_true", help="the offline demo: render a short bag, then detect, "
                                                           "track and score it")
     d.add_argument("--no-preview", dest="preview", action="store_false", help="--offline: no preview and figures")
+    d.add_argument("--profile", choices=("seed", "default"),
+                   help="the tracker's profile (default: the shipped params file's, seed)")
     d.add_argument("--out", default="out/demo")
     d.set_defaults(func=cmd_demo)
 

@@ -73,8 +73,9 @@ class _Cell:
         return Workcell.joints_at(self, t)  # type: ignore[arg-type]
 
 
-def write_params(out: Path, subject: int, action: int, fps: float) -> tuple[Path, Any]:
-    """``out/workcell.yaml`` and ``out/body.yaml`` for the sequence; returns (params path, seq)."""
+def write_params(out: Path, subject: int, action: int, fps: float, profile: str | None = None) -> tuple[Path, Any]:
+    """``out/workcell.yaml`` and ``out/body.yaml`` for the sequence (``profile``: the tracker's,
+    else the shipped file's); returns (params path, seq)."""
     import yaml
 
     from .config import WILDCARD
@@ -95,7 +96,10 @@ def write_params(out: Path, subject: int, action: int, fps: float) -> tuple[Path
     common.update(table)
     body = out / "body.yaml"
     body.write_text(yaml.safe_dump(measured_body(wc), sort_keys=False))
-    doc.setdefault("tracker", {}).setdefault("ros__parameters", {})["body_config"] = str(body.resolve())
+    tracker = doc.setdefault("tracker", {}).setdefault("ros__parameters", {})
+    tracker["body_config"] = str(body.resolve())
+    if profile is not None:
+        tracker["profile"] = profile
     doc["synthetic_workcell"] = {"ros__parameters": {
         "subject": int(subject), "action": int(action), "fps": float(fps), "loop": True,
         "wait_for_subscribers": 1}}
@@ -156,6 +160,7 @@ def warm_kernels(subject: int, action: int, fps: float) -> float | None:
 
     data = detect_sequence(sequence(subject, action, fps=fps, n_frames=3))
     track_sequence(data, "seed")
+    track_sequence(data, "default")
     try:
         marker.parent.mkdir(parents=True, exist_ok=True)
         marker.write_text(key + "\n")
@@ -245,7 +250,7 @@ def run(args: Any) -> int:
         domain, domain_from = pick_domain(args.domain)
         if not 0 <= domain <= 232:
             raise LaunchError(f"ROS domain {domain} ({domain_from}): a ROS domain is 0-232")
-        params, seq = write_params(out, args.subject, args.action, r.fps)
+        params, seq = write_params(out, args.subject, args.action, r.fps, getattr(args, "profile", None))
         cameras = load_cameras(params)
         instances = plan("synthetic", cameras=[c.name for c in cameras], quiet=True)
     except (LaunchError, ConfigError, ValueError, OSError) as exc:

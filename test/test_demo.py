@@ -98,3 +98,16 @@ def test_demo_stops_cleanly_on_ctrl_c(tmp_path):
     assert json.loads((out / "summary.json").read_text())["outcome"] == "interrupted"
     assert_all_gone(child_pids(out))
     assert "Traceback" not in proc.stderr, proc.stderr
+
+
+def test_demo_params_carry_the_profile(tmp_path):
+    """`fivesix demo --profile default`: the tracker of the written params file runs it; without
+    --profile the shipped file's profile stays."""
+    import yaml
+
+    from fivesix_tracking.demo import write_params
+
+    path, _ = write_params(tmp_path, 1, 1, 5.0, "default")
+    assert yaml.safe_load(path.read_text())["tracker"]["ros__parameters"]["profile"] == "default"
+    path, _ = write_params(tmp_path, 1, 1, 5.0)
+    assert yaml.safe_load(path.read_text())["tracker"]["ros__parameters"]["profile"] == "seed"
