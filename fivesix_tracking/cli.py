@@ -360,8 +360,9 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--offline", action="store_true", help="the offline demo: render a short bag, then detect, "
                                                           "track and score it")
     d.add_argument("--no-preview", dest="preview", action="store_false", help="--offline: no preview and figures")
-    d.add_argument("--profile", choices=("seed", "default"),
-                   help="the tracker's profile (default: the shipped params file's, seed)")
+    d.add_argument("--profile", choices=("seed", "default"), default="default",
+                   help="the tracker's profile (default: default, our best; seed: the thesis's, as the shipped "
+                        "params file has it)")
     d.add_argument("--out", default="out/demo")
     d.set_defaults(func=cmd_demo)
 
