@@ -439,3 +439,20 @@ def test_section_overrules_a_far_prior_only():
         s2 = be.estimate_torso(cloud, prior=s.moved(yaw=math.radians(off_deg)), diag=diag)
         assert diag["prior_overruled"] is overruled
         assert _yaw_err(s2.yaw, 0.0) < math.radians(6.0)
+
+
+def test_walking_away_from_the_station_faces_the_way_they_walk():
+    """Somebody walking along the table away from the station: the first frame's front (taken
+    towards the station, without a prior) is behind them; once the speed is known the way they
+    walk gives the front (without that the prior kept the first frame's side: arms mirrored)."""
+    H = 1.75
+    rng = np.random.default_rng(8)
+    T = be.TorsoTracker()
+    errs = []
+    for k in range(10):
+        t = 0.2 * k
+        j = body_joints(H, pose="down", yaw=math.pi / 2, pos=(-0.2, 0.3 + 1.0 * t))
+        s = T.update(body_cloud(j, H, yaw=math.pi / 2, rng=rng, density=2500.0), int(t * 1e9))
+        errs.append(math.degrees(_yaw_err(s.yaw, math.pi / 2)))
+    assert errs[0] > 150.0  # the station's side, as documented
+    assert max(errs[4:]) < 10.0, errs

@@ -843,7 +843,10 @@ class EstimatorSettings:
     overrule_gap: float = math.radians(35.0)
     # a shoulder line more than this off the prior's: its side is chosen as without a prior
     side_gap: float = math.radians(60.0)
-    walking_speed: float = 0.4  # m/s: faster than this the person faces the way they walk
+    # faster than this (m/s, the prior's ``velocity``: the tracker gives the mean over the last
+    # 0.6-1 s, not the filter's, which an arm's swing can kick) along the facing line (within
+    # 45 degrees), the person faces the way they walk
+    walking_speed: float = 0.6
 
 
 DEFAULT_SETTINGS = EstimatorSettings()
@@ -1147,6 +1150,8 @@ def estimate_torso(cloud: np.ndarray, prior: TorsoState | None = None, arm_point
             return None
     diag.update(strip=line)
     yaw, _ = _choose_yaw(yaw_line, prior, centre, st)
+    if prior is not None and abs(wrap_angle(yaw - prior.yaw)) > 0.5 * math.pi:
+        diag["prior_overruled"] = True  # the front is not the prior's (the walking direction said so)
     f0 = np.array([math.cos(yaw), math.sin(yaw)])
     if ell is not None:
         centre = centre - st.section_bias * f0
@@ -1212,20 +1217,24 @@ def _line_gap(a: float, b: float) -> float:
 
 def _choose_yaw(yaw_line: float, prior: TorsoState | None, centre: np.ndarray,
                 st: EstimatorSettings = DEFAULT_SETTINGS) -> tuple[float, bool]:
-    """Of the two directions perpendicular to the shoulder line (``yaw_line`` mod pi): the
-    prior's side, if the line is within ``side_gap`` of the prior's (else the prior says
-    nothing about the side: it is the one a track that turned away from the data ended on);
-    else the way the person walks, faster than ``walking_speed``; else the side of the table
+    """Of the two directions perpendicular to the shoulder line (``yaw_line`` mod pi): the way
+    the person walks, faster than ``walking_speed`` (the prior's velocity); else the prior's
+    side, if the line is within ``side_gap`` of the prior's (else the prior says nothing about
+    the side: it is the one a track that turned away from the data ended on); else the side of the table
     (+X), unless the shoulder line runs within 20 degrees of X (walking along the table,
     action 6), when the side towards the station (the workcell's origin) is taken.
     Returns (yaw, whether it is ``yaw_line`` + pi)."""
     cands = (wrap_angle(yaw_line), wrap_angle(yaw_line + math.pi))
+    v = np.asarray(prior.velocity[:2], float) if prior is not None else np.zeros(2)
+    speed = float(np.linalg.norm(v))
+    along = (math.cos(cands[0]) * v[0] + math.sin(cands[0]) * v[1]) / speed if speed > 0 else 0.0
+    if speed > st.walking_speed and abs(along) > math.cos(math.radians(45.0)):
+        # nobody walks backwards at that speed: the front is the way they go (whatever the
+        # prior says: a first frame of somebody walking in may have put it behind)
+        k = int(along < 0.0)
+        return cands[k], bool(k)
     if prior is not None and _line_gap(yaw_line, prior.yaw) <= st.side_gap:
         k = int(abs(wrap_angle(cands[1] - prior.yaw)) < abs(wrap_angle(cands[0] - prior.yaw)))
-        return cands[k], bool(k)
-    v = np.asarray(prior.velocity[:2], float) if prior is not None else np.zeros(2)
-    if np.linalg.norm(v) > st.walking_speed:
-        k = int(math.cos(cands[1]) * v[0] + math.sin(cands[1]) * v[1] > math.cos(cands[0]) * v[0] + math.sin(cands[0]) * v[1])
         return cands[k], bool(k)
     c0, c1 = math.cos(cands[0]), math.cos(cands[1])
     to_station = -np.asarray(centre, float)
@@ -1634,6 +1643,7 @@ class TorsoTracker:
         self.max_yaw_jump = float(max_yaw_jump)
         self.max_freeze_s = float(max_freeze_s)
         self.bones_after_s = 0.5  # before the bones are measured (the speed must be known first)
+        self.walk_window_s = 1.0  # the walking direction: the mean velocity over this long (at least 0.6 s)
         if bones is None or bones is True:
             bones = BoneLengthEstimator()
         self.bones: BoneLengthEstimator | None = bones or None
@@ -1649,6 +1659,7 @@ class TorsoTracker:
         self._w = 0.0
         self._lean = 0.0
         self._yaw_outliers = 0
+        self._trail: deque = deque()  # (stamp, filtered chest xy) of the last walk_window_s
         self._counts: deque = deque(maxlen=30)
         self._last_ns: int | None = None
         self._last_seen_ns: int | None = None
@@ -1676,7 +1687,7 @@ class TorsoTracker:
         stamp_ns = int(stamp_ns)
         prior = self.predict(stamp_ns)
         if prior is not None:
-            prior = self._with_dims(prior)
+            prior = self._with_dims(prior).moved(velocity=self._walk_velocity(prior, stamp_ns))
         diag: dict = {}
         est = estimate_torso(cloud, prior, arm_points, self.settings, diag)
         if est is not None and prior is not None and \
@@ -1721,7 +1732,19 @@ class TorsoTracker:
         self.state = state
         self._last_ns = stamp_ns
         self._last_seen_ns = stamp_ns
+        self._trail.append((stamp_ns, self._xy.copy()))
         return state
+
+    def _walk_velocity(self, prior: TorsoState, stamp_ns: int) -> np.ndarray:
+        """(3,) the mean chest velocity from the oldest position of the last ``walk_window_s``
+        (at least 0.6 s old) to the prediction at ``stamp_ns``; zero without one that old."""
+        while self._trail and (stamp_ns - self._trail[0][0]) * 1e-9 > self.walk_window_s:
+            self._trail.popleft()
+        if not self._trail or (stamp_ns - self._trail[0][0]) * 1e-9 < 0.6:
+            return np.zeros(3)
+        t0, xy0 = self._trail[0]
+        v = (prior.chest[:2] - xy0) / ((stamp_ns - t0) * 1e-9)
+        return np.array([v[0], v[1], 0.0])
 
     # ----------------------------------------------------------------------------------------
     @staticmethod
