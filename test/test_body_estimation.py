@@ -456,3 +456,22 @@ def test_walking_away_from_the_station_faces_the_way_they_walk():
         errs.append(math.degrees(_yaw_err(s.yaw, math.pi / 2)))
     assert errs[0] > 150.0  # the station's side, as documented
     assert max(errs[4:]) < 10.0, errs
+
+
+def test_one_sided_section_takes_its_long_axis():
+    """Rendered subject 4 reaching down to the table (action 4, 2.4-4 s) without camera 1: the
+    chest section, seen from one side, mirrors best about a line 15-17 degrees off (with the
+    track's prior; without one the depth test then turns it by 90); its long axis is within a
+    few degrees (bench/robustness.py: without camera 1, 0.87 -> 0.92)."""
+    from fivesix_tracking.evaluation import detect_sequence
+    from fivesix_tracking.synth.dataset import sequence
+
+    seq = sequence(4, 4, n_frames=21)
+    data = detect_sequence(seq, cameras=["kinect2_2", "kinect2_3", "kinect2_4"])
+    errs = []
+    for stamp, cloud in list(zip(data.set_stamps, data.clouds))[12:21]:
+        s = be.estimate_torso(cloud)
+        j = data.gt_joints[int(np.argmin(np.abs(data.gt_stamp - stamp)))]
+        left = j[L_SHOULDER] - j[R_SHOULDER]
+        errs.append(math.degrees(_yaw_err(s.yaw, math.atan2(-left[0], left[1]))))
+    assert np.median(errs) < 8.0, errs

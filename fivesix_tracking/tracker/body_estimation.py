@@ -843,6 +843,10 @@ class EstimatorSettings:
     overrule_gap: float = math.radians(35.0)
     # a shoulder line more than this off the prior's: its side is chosen as without a prior
     side_gap: float = math.radians(60.0)
+    # a section at least this elongated gives the shoulder line by its long axis when the mirror
+    # symmetry's line is more than ``sagittal_gap`` off it
+    ellipse_aspect: float = 1.35
+    sagittal_gap: float = math.radians(8.0)
     # faster than this (m/s, the prior's ``velocity``: the tracker gives the mean over the last
     # 0.6-1 s, not the filter's, which an arm's swing can kick) along the facing line (within
     # 45 degrees), the person faces the way they walk
@@ -1123,6 +1127,10 @@ def estimate_torso(cloud: np.ndarray, prior: TorsoState | None = None, arm_point
             centre = centre + shift * np.array([-math.sin(yaw_line), math.cos(yaw_line)])
             conf *= float(np.clip(share / 0.6, 0.3, 1.0))
             diag.update(sagittal=(yaw_line, shift, share), ellipse_yaw=yaw_e)
+            if ell.aspect >= st.ellipse_aspect and _line_gap(yaw_line, yaw_e) > st.sagittal_gap:
+                # a section seen from one side mirrors best about a turned axis; an elongated
+                # one's long axis is the better line then
+                yaw_line = yaw_e if abs(wrap_angle(yaw_e - yaw_line)) < 0.5 * math.pi else yaw_e + math.pi
         elif ell.aspect >= st.min_aspect:
             yaw_line = yaw_e
         conf *= float(np.clip(ell.coverage / 0.7, 0.3, 1.0))
@@ -1737,13 +1745,19 @@ class TorsoTracker:
 
     def _walk_velocity(self, prior: TorsoState, stamp_ns: int) -> np.ndarray:
         """(3,) the mean chest velocity from the oldest position of the last ``walk_window_s``
-        (at least 0.6 s old) to the prediction at ``stamp_ns``; zero without one that old."""
+        (at least 0.6 s old) to the prediction at ``stamp_ns``; zero without one that old or
+        when the filter's velocity is slower than walking or not the same way."""
         while self._trail and (stamp_ns - self._trail[0][0]) * 1e-9 > self.walk_window_s:
             self._trail.popleft()
         if not self._trail or (stamp_ns - self._trail[0][0]) * 1e-9 < 0.6:
             return np.zeros(3)
         t0, xy0 = self._trail[0]
         v = (prior.chest[:2] - xy0) / ((stamp_ns - t0) * 1e-9)
+        # and the filter's velocity agrees (a chest that jumped where the section was lost
+        # moves the mean, but its filtered velocity has settled again)
+        n, m = float(np.linalg.norm(v)), float(np.linalg.norm(self._v))
+        if m < self.settings.walking_speed or float(v @ self._v) < 0.7 * n * m:
+            return np.zeros(3)
         return np.array([v[0], v[1], 0.0])
 
     # ----------------------------------------------------------------------------------------
@@ -1754,7 +1768,9 @@ class TorsoTracker:
 
     def _filter(self, est: TorsoState, stamp_ns: int, first: bool, weight: float = 1.0, turned: bool = False) -> None:
         """One step of the filters; ``turned``: the section overruled the prediction's yaw (the
-        track had turned away from the data): the yaw starts again from the measurement."""
+        track had turned away from the data): the yaw starts again from the measurement.
+        (Waiting for a second overruling frame, against one frame's corrupt section, was
+        measured worse: 0.919 -> 0.900 without camera 1, 0.9866 -> 0.9871 with all four.)"""
         if turned and not first and self._last_ns is not None:
             self._yaw, self._w, self._yaw_outliers = est.yaw, 0.0, 0
         if first or self._last_ns is None:
