@@ -6,10 +6,12 @@
   missing from a set (``None``, empty, or absent), NaN/inf rows are dropped.
 - :func:`statistical_outlier_filter`: Matlab ``pcdenoise``: per point the mean distance to its
   ``k`` nearest neighbours; points whose mean is beyond ``mean + std_ratio * sd`` of those means
-  are removed. The neighbours come from a hashed grid searched cell by cell, then shell by shell
+  are removed. The neighbours come from a grid searched cell by cell, then shell by shell
   where needed (a numba kernel; float32 distances, exact otherwise up to ``max_search_m``: a
   neighbour further than that counts as ``max_search_m``, which only ever marks an outlier).
-  scipy's cKDTree gives the same numbers 2-4x slower on this machine.
+  The grid is a dense array over the cloud's box of cells (k <= 4, the usual case: a person
+  cloud), else a hash; both give the same numbers bit for bit. scipy's cKDTree gives the same
+  numbers 2-4x slower on this machine.
 - :func:`voxel_grid` / :func:`merge_voxel`: down-sampling, one centroid per occupied voxel
   (by default 1.5 cm, before the filter; see :class:`FusionConfig`).
 - :class:`CloudFusion`: the fusion node's per-frame call, with a :class:`FusionConfig`.
@@ -406,8 +408,231 @@ def _knn_mean(points, cell, k, max_shell, n_chunks, offs):
     return out
 
 
+# -- the dense cell grid (the usual case) -----------------------------------------------------------
+# A person cloud spans a box of a few ten thousand 2-4 cm cells: an array over that box (padded
+# by the search's shells, so no lookup leaves it) replaces the hash; a cell's neighbours are
+# fixed offsets of its linear index (and along z, the fastest axis, a shell's rim is one run).
+# The numbers are the hashed kernel's: the same cells, the same float32 / float64 distance
+# expressions in the same fastmath context (so the same FMA contractions), and the k smallest
+# of a set of distances do not depend on the order they are scanned in. The k smallest are kept
+# by a branch-free min/max network (k <= 4): the hashed kernel's sorted insert mispredicts a
+# branch on every insertion, which cost ~1/3 of its time.
+
+_DENSE_CELLS_PER_POINT = 16  # above this (a sparse or far-flung cloud) the hash is used
+
+
+@njit(cache=True)
+def _cell_coords(points, cell):
+    """Per point its cell (floor(p / cell), as the hash grid computes it), and the cells' lowest
+    and highest coords per axis."""
+    n = points.shape[0]
+    inv = 1.0 / cell
+    coords = np.empty((n, 3), dtype=np.int64)
+    lo = np.empty(3, dtype=np.int64)
+    hi = np.empty(3, dtype=np.int64)
+    for a in range(3):
+        lo[a] = np.iinfo(np.int64).max
+        hi[a] = np.iinfo(np.int64).min
+    for i in range(n):
+        for a in range(3):
+            c = int(math.floor(points[i, a] * inv))
+            coords[i, a] = c
+            lo[a] = min(lo[a], c)
+            hi[a] = max(hi[a], c)
+    return coords, lo, hi
+
+
+@njit(cache=True)
+def _sort_by_dense_cell(points, coords, lo, dims, pad):
+    """Counting sort of the points by linear cell index in the box ``lo - pad`` of ``dims``
+    cells (x slowest, z fastest). Returns (start: cell j holds sorted points start[j]:start[j+1],
+    order: sorted -> input index, lin: each sorted point's cell)."""
+    n = points.shape[0]
+    sy = dims[2]
+    sx = dims[1] * dims[2]
+    start = np.zeros(dims[0] * sx + 1, dtype=np.int64)
+    lin_in = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        c = (coords[i, 0] - lo[0] + pad) * sx + (coords[i, 1] - lo[1] + pad) * sy + (coords[i, 2] - lo[2] + pad)
+        lin_in[i] = c
+        start[c + 1] += 1
+    for j in range(1, start.shape[0]):
+        start[j] += start[j - 1]
+    fill = start[:-1].copy()
+    order = np.empty(n, dtype=np.int64)
+    lin = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        c = lin_in[i]
+        order[fill[c]] = i
+        lin[fill[c]] = c
+        fill[c] += 1
+    return start, order, lin
+
+
+@njit(cache=True)
+def _scan_run(P, i, a, b, best):
+    """Insert the float64 distances from sorted point i to sorted points a:b (not i) into best."""
+    px = P[i, 0]
+    py = P[i, 1]
+    pz = P[i, 2]
+    for j in range(a, b):
+        if j != i:
+            ex = P[j, 0] - px
+            ey = P[j, 1] - py
+            ez = P[j, 2] - pz
+            _insert(best, math.sqrt(ex * ex + ey * ey + ez * ez))
+
+
+@njit(cache=True)
+def _shell_search_dense(P, i, c, sx, sy, start, cell, margin, best, s0, max_shell):
+    """:func:`_shell_search` on the dense grid: point i (in cell c) from shell s0 on. A shell's
+    columns on its rim are one run along z, the others two cells (its top and bottom)."""
+    k = best.shape[0]
+    s = s0
+    while s <= max_shell:
+        for dx in range(-s, s + 1):
+            for dy in range(-s, s + 1):
+                b = c + dx * sx + dy * sy
+                if abs(dx) == s or abs(dy) == s:
+                    _scan_run(P, i, start[b - s], start[b + s + 1], best)
+                else:
+                    _scan_run(P, i, start[b - s], start[b - s + 1], best)
+                    _scan_run(P, i, start[b + s], start[b + s + 1], best)
+        if best[k - 1] <= s * cell + margin:
+            return
+        s += 1
+
+
+@njit(cache=True, fastmath=_FAST)
+def _knn_dense_cells(X, Y, Z, P, C, lin, start, sx, sy, cell, k, max_shell, out_sorted):
+    """:func:`_knn_cells` on the dense grid, all cells, for k <= 4: per occupied cell the points of
+    the 27 cells around it (9 runs of sorted points, a column of three cells along z each) are
+    gathered once; each of its points computes its float32 squared distances to them (a
+    vectorised loop) and keeps the 4 smallest in registers through a branch-free min/max network
+    (a branchy sorted insert mispredicts on every insertion: 3x slower here), and continues
+    shell by shell where its k-th distance is not yet certain. ``sx``, ``sy``: the linear index
+    strides of x and y (z: 1)."""
+    n = X.shape[0]
+    cap_d = max_shell * cell
+    cap = 512
+    bx = np.empty(cap, dtype=np.float32)
+    by = np.empty(cap, dtype=np.float32)
+    bz = np.empty(cap, dtype=np.float32)
+    d2 = np.empty(cap, dtype=np.float32)
+    best = np.empty(4, dtype=np.float32)
+    dist = np.empty(k, dtype=np.float64)
+    runs = np.empty(9, dtype=np.int64)  # the 9 columns (dx, dy) around a cell as linear offsets
+    for dx in range(-1, 2):
+        for dy in range(-1, 2):
+            runs[(dx + 1) * 3 + dy + 1] = dx * sx + dy * sy
+    a0 = 0
+    while a0 < n:
+        c = lin[a0]
+        nc = start[c + 1] - a0
+        cx = C[a0, 0]
+        cy = C[a0, 1]
+        cz = C[a0, 2]
+        q = 0
+        for o in range(9):
+            q += start[c + runs[o] + 2] - start[c + runs[o] - 1]
+        if q > cap:
+            while cap < q:
+                cap *= 2
+            bx = np.empty(cap, dtype=np.float32)
+            by = np.empty(cap, dtype=np.float32)
+            bz = np.empty(cap, dtype=np.float32)
+            d2 = np.empty(cap, dtype=np.float32)
+        q = 0
+        own = 0  # where the cell's own points land in the buffer
+        for o in range(9):  # a column of three cells along z is one run of sorted points
+            if runs[o] == 0:
+                own = q + a0 - start[c - 1]
+            for j in range(start[c + runs[o] - 1], start[c + runs[o] + 2]):
+                bx[q] = X[j]
+                by[q] = Y[j]
+                bz[q] = Z[j]
+                q += 1
+        for ii0 in range(nc):
+            ii = own + ii0
+            px = bx[ii]
+            py = by[ii]
+            pz = bz[ii]
+            for t in range(q):
+                ex = bx[t] - px
+                ey = by[t] - py
+                ez = bz[t] - pz
+                d2[t] = ex * ex + ey * ey + ez * ez
+            d2[ii] = _BIG32  # not itself
+            b0 = _BIG32
+            b1 = _BIG32
+            b2 = _BIG32
+            b3 = _BIG32
+            for t in range(q):  # b0 <= b1 <= b2 <= b3: the 4 smallest so far
+                x = d2[t]
+                lo = min(b0, x)
+                x = max(b0, x)
+                b0 = lo
+                lo = min(b1, x)
+                x = max(b1, x)
+                b1 = lo
+                lo = min(b2, x)
+                x = max(b2, x)
+                b2 = lo
+                b3 = min(b3, x)
+            best[0] = b0
+            best[1] = b1
+            best[2] = b2
+            best[3] = b3
+            i = a0 + ii0
+            for t in range(k):
+                dist[t] = math.sqrt(best[t]) if best[t] < _BIG32 else np.inf
+            fx = P[i, 0] - cx * cell
+            fy = P[i, 1] - cy * cell
+            fz = P[i, 2] - cz * cell
+            margin = max(0.0, min(min(fx, cell - fx), min(min(fy, cell - fy), min(fz, cell - fz))))
+            if not dist[k - 1] <= cell + margin and max_shell >= 2:
+                _shell_search_dense(P, i, c, sx, sy, start, cell, margin, dist, 2, max_shell)
+            tot = 0.0
+            for t in range(k):
+                tot += min(dist[t], cap_d)
+            out_sorted[i] = tot / k
+        a0 += nc
+
+
+@njit(cache=True)
+def _knn_mean_dense(points, coords, lo, dims, pad, cell, k, max_shell):
+    """:func:`_knn_mean` on the dense grid (``coords``, ``lo`` from :func:`_cell_coords`;
+    ``dims`` the box of cells padded by ``pad`` >= max_shell on every side)."""
+    n = points.shape[0]
+    start, order, lin = _sort_by_dense_cell(points, coords, lo, dims, pad)
+    P = np.empty((n, 3), dtype=np.float64)
+    X = np.empty(n, dtype=np.float32)
+    Y = np.empty(n, dtype=np.float32)
+    Z = np.empty(n, dtype=np.float32)
+    C = np.empty((n, 3), dtype=np.int64)
+    for m in range(n):
+        i = order[m]
+        P[m, 0] = points[i, 0]
+        P[m, 1] = points[i, 1]
+        P[m, 2] = points[i, 2]
+        X[m] = points[i, 0]
+        Y[m] = points[i, 1]
+        Z[m] = points[i, 2]
+        C[m, 0] = coords[i, 0]
+        C[m, 1] = coords[i, 1]
+        C[m, 2] = coords[i, 2]
+    out_sorted = np.empty(n, dtype=np.float64)
+    _knn_dense_cells(X, Y, Z, P, C, lin, start, dims[1] * dims[2], dims[2], cell, k, max_shell, out_sorted)
+    out = np.empty(n, dtype=np.float64)
+    for m in range(n):
+        out[order[m]] = out_sorted[m]
+    return out
+
+
 def knn_mean_distance(points: np.ndarray, k: int = 4, cell_m: float = 0.025, max_search_m: float = 0.1) -> np.ndarray:
-    """Per point the mean distance to its k nearest other points (capped at ``max_search_m``)."""
+    """Per point the mean distance to its k nearest other points (capped at ``max_search_m``).
+    On the dense grid when k <= 4 and the cloud's box of cells (padded by the search's shells)
+    has at most ``_DENSE_CELLS_PER_POINT`` cells a point (+ 4096), else on the hashed grid."""
     p = np.ascontiguousarray(_as_cloud(points, "points"), dtype=np.float64)
     if len(p) == 0:
         return np.zeros(0)
@@ -416,6 +641,10 @@ def knn_mean_distance(points: np.ndarray, k: int = 4, cell_m: float = 0.025, max
     if k < 1 or cell_m <= 0 or max_search_m <= 0:
         raise FusionError(f"need k >= 1, cell_m > 0 and max_search_m > 0, got {k}, {cell_m}, {max_search_m}")
     shells = max(1, int(math.ceil(max_search_m / cell_m)))
+    coords, lo, hi = _cell_coords(p, float(cell_m))
+    dims = [int(h) - int(l) + 1 + 2 * shells for l, h in zip(lo, hi)]
+    if k <= 4 and dims[0] * dims[1] * dims[2] <= _DENSE_CELLS_PER_POINT * len(p) + 4096:
+        return _knn_mean_dense(p, coords, lo, np.array(dims, dtype=np.int64), shells, float(cell_m), int(k), shells)
     return _knn_mean(p, float(cell_m), int(k), shells, 1, _OFFSETS27)
 
 
@@ -443,7 +672,11 @@ def _voxel_accumulate(p, R, t, inv, tkeys, tidx, acc, slots, occupied):
     mask = tkeys.shape[0] - 1
     limit = acc.shape[0]
     last_key = _EMPTY
-    last_row = -1
+    v = -1  # the row of the current run of points in one voxel: its sums are in sx..sc
+    sx = 0.0
+    sy = 0.0
+    sz = 0.0
+    sc = 0.0
     added = 0
     for i in range(p.shape[0]):
         x0 = p[i, 0]
@@ -455,9 +688,9 @@ def _voxel_accumulate(p, R, t, inv, tkeys, tidx, acc, slots, occupied):
         y = R[1, 0] * x0 + R[1, 1] * y0 + R[1, 2] * z0 + t[1]
         z = R[2, 0] * x0 + R[2, 1] * y0 + R[2, 2] * z0 + t[2]
         k = _cell_key(int(math.floor(x * inv)), int(math.floor(y * inv)), int(math.floor(z * inv)))
-        if k == last_key:
-            v = last_row
-        else:
+        if k != last_key:
+            if v >= 0:  # the run ends: its sums back into its row
+                _store_sums(acc, v, sx, sy, sz, sc)
             s = _hash(k, mask)
             while tkeys[s] != _EMPTY and tkeys[s] != k:
                 s = (s + 1) & mask
@@ -472,13 +705,28 @@ def _voxel_accumulate(p, R, t, inv, tkeys, tidx, acc, slots, occupied):
             else:
                 v = tidx[s]
             last_key = k
-            last_row = v
-        acc[v, 0] += x
-        acc[v, 1] += y
-        acc[v, 2] += z
-        acc[v, 3] += 1.0
+            sx = acc[v, 0]
+            sy = acc[v, 1]
+            sz = acc[v, 2]
+            sc = acc[v, 3]
+        # the same additions in the same order as into acc[v] directly, but in registers (a
+        # store-to-load chain per point through memory otherwise)
+        sx += x
+        sy += y
+        sz += z
+        sc += 1.0
         added += 1
+    if v >= 0:
+        _store_sums(acc, v, sx, sy, sz, sc)
     return added, occupied, True
+
+
+@njit(cache=True)
+def _store_sums(acc, v, sx, sy, sz, sc):
+    acc[v, 0] = sx
+    acc[v, 1] = sy
+    acc[v, 2] = sz
+    acc[v, 3] = sc
 
 
 @njit(cache=True)

@@ -160,3 +160,124 @@ def test_depth_cut_matches_the_reference(seed, ox, oy):
     got = _depth_cut(mask, depth, ox, oy, 100.0)
     want = _reference_depth_cut(mask, depth, ox, oy, 100)
     assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1]) and np.array_equal(got[2], want[2])
+
+
+# -- the kernels against slow references ---------------------------------------------------------
+
+def test_hsv_kernel_matches_opencv_on_every_colour():
+    """All 2^24 bgr values, with the default boxes and a hue range that wraps through red: the
+    masks, the coloured rows and the boxes (the kernel's per-row box bookkeeping)."""
+    c = np.arange(1 << 24, dtype=np.uint32)
+    img = np.stack([(c >> 16) & 255, (c >> 8) & 255, c & 255], -1).astype(np.uint8).reshape(4096, 4096, 3)
+    img[:3] = 0
+    img[:, 4000:] = 0
+    cfg = ColourConfig()
+    ranges = [cfg.gown, cfg.glove, cfg.table, HSVRange((170, 10), (30, 255), (0, 255))]
+    masks, rows, boxes = hsv_masks(img, ranges, with_bbox=True)
+    hsv = cv2.cvtColor(img, cv2.COLOR_BGR2HSV)
+    black = (img == 0).all(axis=2)
+    for m, rg in zip(masks, ranges):
+        lo, hi = rg.h
+        if lo <= hi:
+            ref = cv2.inRange(hsv, (lo, rg.s[0], rg.v[0]), (hi, rg.s[1], rg.v[1]))
+        else:
+            ref = cv2.inRange(hsv, (lo, rg.s[0], rg.v[0]), (179, rg.s[1], rg.v[1])) | \
+                cv2.inRange(hsv, (0, rg.s[0], rg.v[0]), (hi, rg.s[1], rg.v[1]))
+        ref[black] = 0
+        assert np.array_equal(m, ref)
+    assert boxes == [cv2.boundingRect(m) for m in masks]
+    assert np.array_equal(rows, ~black.all(axis=1))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2 ** 32 - 1))
+def test_row_max_min_and_paint_kept(seed):
+    from fivesix_tracking.detection.colour import _NO_DEPTH_MIN, _paint_kept, _row_max_min
+
+    r = np.random.default_rng(seed)
+    row = r.choice([0, 0, 700, 900, 3000], size=int(r.integers(3, 40))).astype(np.int32)
+    mx = np.empty(len(row) - 2, np.int32)
+    mn = np.empty(len(row) - 2, np.int32)
+    _row_max_min(row, mx, mn)
+    win = np.lib.stride_tricks.sliding_window_view(row, 3)
+    assert np.array_equal(mx, win.max(axis=1))
+    assert np.array_equal(mn, np.where(win == 0, _NO_DEPTH_MIN, win).min(axis=1))
+    labels = r.integers(0, 6, (7, 9)).astype(np.int32)
+    keep = r.random(6) < 0.5
+    keep[0] = False
+    out = np.zeros(labels.shape, np.uint8)
+    _paint_kept(labels, keep, out)
+    assert np.array_equal(out, np.where(keep[labels], 255, 0))
+
+
+def _reference_keep_components(mask, min_area, n_largest, min_ratio=0.0):
+    n, labels = cv2.connectedComponents(np.ascontiguousarray(mask, np.uint8), connectivity=8, ltype=cv2.CV_32S)
+    area = np.bincount(labels.ravel(), minlength=n)
+    area[0] = 0
+    ok = [i for i in range(1, n) if area[i] >= max(min_area, np.ceil(min_ratio * area.max()))]
+    if n_largest >= 0:
+        ok = sorted(ok, key=lambda i: (-area[i], i))[:n_largest]
+    return np.where(np.isin(labels, ok), 255, 0).astype(np.uint8)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2 ** 32 - 1), st.sampled_from([0, 3, 10]), st.sampled_from([-1, 1, 2]),
+       st.sampled_from([0.0, 0.3]))
+def test_keep_components_matches_the_reference(seed, min_area, n_largest, min_ratio):
+    r = np.random.default_rng(seed)
+    m = (r.random((int(r.integers(1, 30)), int(r.integers(1, 30)))) < r.uniform(0.1, 0.6)).astype(np.uint8) * 255
+    assert np.array_equal(keep_components(m, min_area, n_largest, min_ratio=min_ratio),
+                          _reference_keep_components(m, min_area, n_largest, min_ratio))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2 ** 32 - 1), st.integers(-5, 5), st.integers(-5, 5))
+def test_component_centroids_match_the_reference(seed, ox, oy):
+    """Per label the area, and the sums (in pixel order: the same float64 additions) and count
+    of the camera-frame points of its pixels that have depth."""
+    from fivesix_tracking.detection.colour import _component_centroids
+
+    r = np.random.default_rng(seed)
+    labels = r.choice([0, 0, 1, 1, 1, 2, 3], size=(9, 12)).astype(np.int32)
+    depth = r.choice([0, 800, 1500, 2500], size=(11, 13)).astype(np.uint16)
+    ru = r.normal(0, 0.5, 13).astype(np.float32)
+    rv = r.normal(0, 0.5, 11).astype(np.float32)
+    area, cnt, sums = _component_centroids(labels, 4, depth, ox, oy, ru, rv)
+    want_area, want_cnt, want_sums = np.zeros(4, np.int64), np.zeros(4, np.int64), np.zeros((4, 3))
+    for y in range(9):
+        for x in range(12):
+            lab, Y, X = labels[y, x], y + oy, x + ox
+            if lab == 0:
+                continue
+            want_area[lab] += 1
+            if 0 <= Y < 11 and 0 <= X < 13 and depth[Y, X] != 0:
+                z = float(depth[Y, X]) * 0.001
+                want_sums[lab] += [float(ru[X]) * z, float(rv[Y]) * z, z]
+                want_cnt[lab] += 1
+    assert np.array_equal(area, want_area) and np.array_equal(cnt, want_cnt) and np.array_equal(sums, want_sums)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2 ** 32 - 1))
+def test_known_boxes_give_the_same_masks(seed):
+    """A box holding all of a mask's pixels (not its bounding box) changes nothing in the ROI
+    operations, the windowed opening, or the bounding box looked for in it."""
+    from fivesix_tracking.detection.colour import bounding_rect, dilate, erode, grown_box, open_, union_box
+
+    r = np.random.default_rng(seed)
+    H, W = 30, 40
+    m = np.zeros((H, W), np.uint8)
+    y0, x0 = int(r.integers(0, H - 3)), int(r.integers(0, W - 3))
+    y1, x1 = int(r.integers(y0 + 1, H + 1)), int(r.integers(x0 + 1, W + 1))
+    m[y0:y1, x0:x1] = (r.random((y1 - y0, x1 - x0)) < 0.6) * 255
+    exact = cv2.boundingRect(m)
+    big = grown_box(exact, int(r.integers(0, 8)), (H, W))
+    assert bounding_rect(m, big) == exact == bounding_rect(m)
+    assert union_box(exact, (0, 0, 0, 0)) == exact and union_box((0, 0, 0, 0), big) == big
+    assert union_box((2, 3, 4, 5), (10, 1, 2, 2)) == (2, 1, 10, 7)
+    for size in (3, 5):
+        assert np.array_equal(close(m, size, big), close(m, size))
+        assert np.array_equal(erode(m, size, big), erode(m, size))
+        assert np.array_equal(dilate(m, size, bbox=big), dilate(m, size))
+        assert np.array_equal(open_(m, size, big), open_(m, size))
+    assert np.array_equal(clean(m, 3, 5, 10, 1, bbox=big), clean(m, 3, 5, 10, 1))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -211,3 +212,32 @@ def test_table_exclusion_in_its_window_equals_the_whole_image(seed, dilate_px, f
     want = _table_exclusion_window(table, depth, dilate_px, front_mm, above)
     got = table_exclusion(table, depth, dilate_px, front_mm, above)
     assert np.array_equal(got > 0, want > 0)
+    # a box holding all table pixels (ColourSeeds.table_window) in place of the bounding box
+    x, y, w, h = cv2.boundingRect(table)
+    if w:
+        a, b = int(rng.integers(0, 6)), int(rng.integers(0, 6))
+        box = (max(0, x - a), max(0, y - b), min(W, x + w + b) - max(0, x - a), min(H, y + h + a) - max(0, y - b))
+        assert np.array_equal(table_exclusion(table, depth, dilate_px, front_mm, above, bbox=box), got)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2 ** 32 - 1))
+def test_clear_where_and_the_seed_box(seed):
+    from fivesix_tracking.detection.region_growing import _clear_where
+
+    r = np.random.default_rng(seed)
+    H, W = 12, 15
+    ex = ((r.random((H, W)) < 0.3) * 255).astype(np.uint8)
+    a = np.zeros((H, W), np.uint8)
+    b = np.zeros((H, W), np.uint8)
+    a[2:9, 3:12] = (r.random((7, 9)) < 0.7) * 255
+    b[2:9, 3:12] = (r.random((7, 9)) < 0.7) * 255
+    want_a, want_b = cv2.bitwise_and(a, cv2.bitwise_not(ex)), cv2.bitwise_and(b, cv2.bitwise_not(ex))
+    _clear_where(ex, a, b, (3, 2, 9, 7))
+    assert np.array_equal(a, want_a) and np.array_equal(b, want_b)
+    # grow_region with the seed mask's bounding box given: the same grow
+    depth = (1000 + r.integers(0, 60, (H, W))).astype(np.uint16)
+    seed_mask = want_a
+    g = grow_region(depth, seed_mask, ex, step_mm=40.0)
+    g2 = grow_region(depth, seed_mask, ex, step_mm=40.0, seed_bbox=cv2.boundingRect(seed_mask))
+    assert np.array_equal(g.grown, g2.grown) and g.iterations == g2.iterations and g.bbox == g2.bbox

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from fivesix_tracking.camera import Intrinsics, deproject
 from fivesix_tracking.detection import DetectionConfig, DetectionConfigError, DetectionError, PersonSegmenter
@@ -90,6 +92,39 @@ def test_mask_to_points_matches_deproject_and_filters():
     np.testing.assert_array_equal(boxed, want)
     with pytest.raises(DetectionError, match="camera_info"):
         mask_to_points(mask, depth, Intrinsics(70, 70, 40, 30, 81, 60))
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.integers(0, 2 ** 32 - 1), st.integers(1, 5000), st.booleans(), st.booleans())
+def test_centre_filter_matches_np_median(seed, n, ties, bad):
+    """The subsample median is np.median's (middle value or float32 mean of the two middle
+    ones, NaN propagates), and filter_points keeps what near_centre keeps."""
+    from fivesix_tracking.detection.points import _compact, _compact_within, _subsample_median, _within
+
+    r = np.random.default_rng(seed)
+    p = r.normal(0, r.choice([1e-3, 1.0, 50.0]), (n, 3)).astype(np.float32)
+    if ties:
+        p = np.round(p, 1)
+    if bad:
+        p[r.integers(0, n, 2), r.integers(0, 3, 2)] = r.choice([np.nan, np.inf, -np.inf], 2)
+    step = max(1, n // 2000)
+    c = _subsample_median(p, step)
+    assert np.array_equal(c, np.median(p[::step], axis=0).astype(np.float32), equal_nan=True)
+    if not bad:
+        r2 = np.float32(r.uniform(0.1, 3.0)) ** 2
+        assert np.array_equal(_compact_within(p, c, r2), _compact(p, _within(p, c, r2)))
+        out = filter_points(p, PointsConfig(max_distance_from_centre_m=float(np.sqrt(r2)), workcell_box=None))
+        assert np.array_equal(out, p[near_centre(p, float(np.sqrt(r2)))])
+
+
+def test_mask_to_points_in_a_known_window():
+    r = np.random.default_rng(3)
+    depth = r.integers(400, 5000, (H, W)).astype(np.uint16)
+    mask = np.zeros((H, W), np.uint8)
+    mask[10:40, 20:50] = (r.random((30, 30)) < 0.5) * 255
+    want = mask_to_points(mask, depth, INTR, 500, 4500)
+    for window in [(20, 10, 30, 30), (15, 5, 50, 50), (0, 0, W, H)]:
+        assert np.array_equal(mask_to_points(mask, depth, INTR, 500, 4500, window=window), want)
 
 
 def test_floor_limit_geometry():

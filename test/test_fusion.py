@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from scipy.spatial import cKDTree
 
-from fivesix_tracking.fusion import (CloudFusion, FusionConfig, FusionError, extrinsics_matrix, knn_mean_distance,
-                                     merge_clouds, merge_voxel, statistical_outlier_filter, transform_points,
-                                     voxel_grid)
+from fivesix_tracking.fusion import (_OFFSETS27, CloudFusion, FusionConfig, FusionError, VoxelTable, _cell_coords,
+                                     _knn_mean, _knn_mean_dense, _sort_by_dense_cell, extrinsics_matrix,
+                                     knn_mean_distance, merge_clouds, merge_voxel, statistical_outlier_filter,
+                                     transform_points, voxel_grid)
 from fivesix_tracking.transforms import axis_angle, homogeneous, invert, matrix_to_quat
 
 
@@ -140,3 +143,106 @@ def test_cloud_fusion_and_config():
         with pytest.raises(FusionError) as e:
             FusionConfig.from_dict(d)
         assert str(e.value).startswith(key)
+
+
+# -- the kernels against slow references ---------------------------------------------------------
+
+@st.composite
+def clouds(draw):
+    """Person-like clouds: clusters of surface points, stray points, duplicates, a few to a few
+    thousand points, in float32 (the merged clouds are)."""
+    r = np.random.default_rng(draw(st.integers(0, 2 ** 32 - 1)))
+    n = draw(st.integers(1, 1500))
+    spread = draw(st.sampled_from([0.05, 0.3, 1.0]))
+    pts = r.normal(0, spread, (n, 3)) + r.uniform(-2, 2, 3)
+    if draw(st.booleans()):  # a few far away (sparse outliers)
+        m = min(n, 5)
+        pts[:m] += r.uniform(-3, 3, (m, 3))
+    if n > 2 and draw(st.booleans()):  # exact duplicates (zero distances, ties)
+        pts[n // 2:] = pts[: n - n // 2]
+    if draw(st.booleans()):  # on a grid: many points exactly on cell boundaries
+        pts = np.round(pts / 0.01) * 0.01
+    return pts.astype(np.float32).astype(np.float64)
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(clouds(), st.integers(1, 4), st.sampled_from([0.01, 0.0375, 0.1]), st.sampled_from([0.05, 0.1, 0.5]))
+def test_dense_knn_kernel_equals_the_hashed_one(pts, k, cell, max_search):
+    """The dense-grid k-NN gives the hashed grid's numbers bit for bit, and both the brute-force
+    mean distances up to float32 rounding (capped at the search's reach)."""
+    shells = max(1, int(np.ceil(max_search / cell)))
+    hashed = _knn_mean(pts, cell, k, shells, 1, _OFFSETS27)
+    coords, lo, hi = _cell_coords(pts, cell)
+    assert np.array_equal(coords, np.floor(pts * (1.0 / cell)).astype(np.int64))
+    dims = np.array([h - l + 1 + 2 * shells for l, h in zip(lo, hi)], dtype=np.int64)
+    if dims.prod() > 3_000_000:  # far-flung: knn_mean_distance takes the hash
+        return
+    dense = _knn_mean_dense(pts, coords, lo, dims, shells, cell, k, shells)
+    assert np.array_equal(dense, hashed)
+    if len(pts) > 1:
+        d = np.sqrt(((pts[:, None, :] - pts[None, :, :]) ** 2).sum(-1))
+        np.fill_diagonal(d, np.inf)
+        ref = np.minimum(np.sort(d, axis=1)[:, :k], shells * cell).mean(axis=1)
+        np.testing.assert_allclose(dense, ref, rtol=1e-5, atol=1e-7)
+
+
+def test_sort_by_dense_cell_is_a_stable_counting_sort():
+    r = np.random.default_rng(5)
+    pts = r.uniform(-0.3, 0.3, (500, 3))
+    coords, lo, hi = _cell_coords(pts, 0.05)
+    dims = np.array([h - l + 1 + 4 for l, h in zip(lo, hi)], dtype=np.int64)
+    start, order, lin = _sort_by_dense_cell(pts, coords, lo, dims, 2)
+    c = coords - lo + 2
+    want_lin = (c[:, 0] * dims[1] + c[:, 1]) * dims[2] + c[:, 2]
+    assert np.array_equal(order, np.argsort(want_lin, kind="stable")) and np.array_equal(lin, want_lin[order])
+    assert np.array_equal(np.diff(start), np.bincount(want_lin, minlength=dims.prod())) and start[0] == 0
+
+
+def test_knn_mean_distance_takes_the_hash_for_far_flung_clouds_and_k_above_4():
+    r = np.random.default_rng(6)
+    pts = np.vstack([r.normal(0, 0.05, (300, 3)), [[40.0, -30.0, 20.0]]])  # one point far away
+    for k in (2, 6):
+        got = knn_mean_distance(pts, k, 0.02, 0.1)
+        want = _knn_mean(np.ascontiguousarray(pts), 0.02, k, 5, 1, _OFFSETS27)
+        assert np.array_equal(got, want)
+
+
+def _reference_voxelise(items, voxel_m):
+    """Literally: transform each finite point (left to right, in float64), sum per voxel in
+    first-seen order, centroids in float32."""
+    inv = 1.0 / voxel_m
+    sums: dict = {}
+    for p, R, t in items:
+        for x0, y0, z0 in np.asarray(p, dtype=np.float64).tolist():
+            if not (np.isfinite(x0) and np.isfinite(y0) and np.isfinite(z0)):
+                continue
+            x = R[0][0] * x0 + R[0][1] * y0 + R[0][2] * z0 + t[0]
+            y = R[1][0] * x0 + R[1][1] * y0 + R[1][2] * z0 + t[1]
+            z = R[2][0] * x0 + R[2][1] * y0 + R[2][2] * z0 + t[2]
+            key = (int(np.floor(x * inv)), int(np.floor(y * inv)), int(np.floor(z * inv)))
+            s = sums.setdefault(key, [0.0, 0.0, 0.0, 0.0])
+            s[0] += x
+            s[1] += y
+            s[2] += z
+            s[3] += 1.0
+    return np.array([[s[0] / s[3], s[1] / s[3], s[2] / s[3]] for s in sums.values()], dtype=np.float32).reshape(-1, 3)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 2 ** 32 - 1), st.sampled_from([0.005, 0.015, 0.05]), st.booleans())
+def test_voxel_accumulation_matches_the_reference(seed, voxel, sorted_runs):
+    """Centroids (same values, same first-seen order) of two transformed clouds; raster-like
+    runs of points in one voxel (``sorted_runs``) take the kernel's register path."""
+    r = np.random.default_rng(seed)
+    a = r.normal(0, 0.1, (int(r.integers(1, 800)), 3)).astype(np.float32)
+    b = r.normal(0.05, 0.1, (int(r.integers(0, 300)), 3)).astype(np.float32)
+    if sorted_runs:
+        a = a[np.lexsort(np.floor(a.T / voxel))]
+    if len(b):
+        b[r.random(len(b)) < 0.05] = np.nan
+    T = _T(seed % 1000)
+    got, counts = merge_voxel({"a": a, "b": b}, {"a": T, "b": np.eye(4)}, voxel, VoxelTable(16))
+    want = _reference_voxelise([(a, T[:3, :3].tolist(), T[:3, 3].tolist()),
+                                (b, np.eye(3).tolist(), [0.0, 0.0, 0.0])], voxel)
+    assert np.array_equal(got, want)
+    assert counts["a"] == len(a) and counts.get("b", 0) == int(np.isfinite(b).all(axis=1).sum())

@@ -61,6 +61,8 @@ def _hsv_threshold_kernel(bgr, ranges, sdiv, hdiv, out, row_has_colour, bbox):
         bbox[k, 1] = H
         bbox[k, 2] = -1
         bbox[k, 3] = -1
+    first = np.full(K, -1, dtype=np.int64)  # per range the first and last x matched in the row
+    last = np.full(K, -1, dtype=np.int64)
     for y in range(H):
         any_c = False
         for x in range(W):
@@ -95,11 +97,17 @@ def _hsv_threshold_kernel(bgr, ranges, sdiv, hdiv, out, row_has_colour, bbox):
                     okh = h >= hlo or h <= hhi
                 if okh and ranges[k, 2] <= s and s <= ranges[k, 3] and ranges[k, 4] <= v and v <= ranges[k, 5]:
                     out[k, y, x] = 255
-                    bbox[k, 0] = min(bbox[k, 0], x)
-                    bbox[k, 1] = min(bbox[k, 1], y)
-                    bbox[k, 2] = max(bbox[k, 2], x)
-                    bbox[k, 3] = max(bbox[k, 3], y)
+                    if first[k] < 0:
+                        first[k] = x
+                    last[k] = x
         row_has_colour[y] = any_c
+        for k in range(K):  # the row's matches into the boxes (min/max per pixel: a store-to-load chain)
+            if first[k] >= 0:
+                bbox[k, 0] = min(bbox[k, 0], first[k])
+                bbox[k, 1] = min(bbox[k, 1], y)
+                bbox[k, 2] = max(bbox[k, 2], last[k])
+                bbox[k, 3] = max(bbox[k, 3], y)
+                first[k] = -1
 
 
 def hsv_masks(bgr: np.ndarray, ranges: list[HSVRange], with_bbox: bool = False):
@@ -163,18 +171,25 @@ def _select_components(labels, n, min_area, n_largest, min_ratio, out):
         cand = taken
     if cand == 0:
         return 0
-    if cand == n - 1:
-        for y in range(H):
-            for x in range(W):
-                if labels[y, x] != 0:
-                    out[y, x] = 255
-        return cand
+    keep[0] = False
+    _paint_kept(labels, keep, out)
+    return cand
+
+
+@njit(cache=True)
+def _paint_kept(labels, keep, out):
+    """out (zero on entry) = 255 where keep[labels]: the background (label 0) is skipped (long
+    runs, a well-predicted branch), a blob's pixels take a table lookup (a branch on whether its
+    label is kept mispredicts along every blob's edge)."""
+    lut = np.zeros(keep.shape[0], dtype=np.uint8)
+    for i in range(keep.shape[0]):
+        lut[i] = 255 if keep[i] else 0
+    H, W = labels.shape
     for y in range(H):
         for x in range(W):
             lab = labels[y, x]
-            if lab != 0 and keep[lab]:
-                out[y, x] = 255
-    return cand
+            if lab != 0:
+                out[y, x] = lut[lab]
 
 
 def keep_components(mask: np.ndarray, min_area: int = 0, n_largest: int = -1, connectivity: int = 8,
@@ -203,6 +218,8 @@ def on_roi(mask: np.ndarray, pad: int, fn, bbox: tuple[int, int, int, int] | Non
     """Apply ``fn`` (uint8 image -> same-size uint8 image, zero outside stays zero beyond ``pad``)
     to the bounding box of ``mask`` grown by ``pad``, zero-padded as if the image continued with
     zeros; everything outside is zero. Much cheaper than full-image operations on small masks.
+    ``bbox``: the bounding box if known, or any box holding all of the mask's pixels (the result
+    is the same: the operation sees the zero-extended image either way; only slower).
     With ``with_origin`` fn also gets the full-image (x, y) of the sub-image's pixel (0, 0)."""
     H, W = mask.shape
     x, y, w, h = cv2.boundingRect(mask) if bbox is None else bbox
@@ -217,6 +234,40 @@ def on_roi(mask: np.ndarray, pad: int, fn, bbox: tuple[int, int, int, int] | Non
     return out
 
 
+def bounding_rect(mask: np.ndarray, window: tuple[int, int, int, int] | None = None) -> tuple[int, int, int, int]:
+    """cv2.boundingRect of ``mask`` (x, y, w, h; all zero if empty), looked for only inside
+    ``window`` (x, y, w, h) when given, which must hold all of the mask's nonzero pixels: a
+    scan of the whole image costs ~40 us here, and most masks come from a known window."""
+    if window is None:
+        return cv2.boundingRect(mask)
+    x0, y0, w, h = window
+    if w <= 0 or h <= 0:
+        return (0, 0, 0, 0)
+    x, y, bw, bh = cv2.boundingRect(mask[y0:y0 + h, x0:x0 + w])
+    return (0, 0, 0, 0) if bw == 0 else (x + x0, y + y0, bw, bh)
+
+
+def grown_box(bbox: tuple[int, int, int, int], pad: int, shape: tuple[int, int]) -> tuple[int, int, int, int]:
+    """The box (x, y, w, h) grown by ``pad`` on every side and clipped to the image; an empty
+    box stays (0, 0, 0, 0)."""
+    x, y, w, h = bbox
+    if w <= 0 or h <= 0:
+        return (0, 0, 0, 0)
+    H, W = shape
+    x0, y0 = max(0, x - pad), max(0, y - pad)
+    return (x0, y0, min(W, x + w + pad) - x0, min(H, y + h + pad) - y0)
+
+
+def union_box(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
+    """The smallest box (x, y, w, h) holding both; an empty box (w or h 0) adds nothing."""
+    if a[2] <= 0 or a[3] <= 0:
+        return b
+    if b[2] <= 0 or b[3] <= 0:
+        return a
+    x0, y0 = min(a[0], b[0]), min(a[1], b[1])
+    return (x0, y0, max(a[0] + a[2], b[0] + b[2]) - x0, max(a[1] + a[3], b[1] + b[3]) - y0)
+
+
 def close(mask: np.ndarray, size: int, bbox: tuple[int, int, int, int] | None = None) -> np.ndarray:
     """Morphological closing (dilate then erode) with a ``size`` ellipse; 0/1 = unchanged.
     Outside the image counts as background (nothing is eroded away by the frame)."""
@@ -226,30 +277,42 @@ def close(mask: np.ndarray, size: int, bbox: tuple[int, int, int, int] | None = 
     return on_roi(mask, size // 2 + 1, lambda m: cv2.morphologyEx(m, cv2.MORPH_CLOSE, k), bbox)
 
 
-def open_(mask: np.ndarray, size: int) -> np.ndarray:
-    """Morphological opening with a ``size`` square (separable, cheap on full images)."""
+def open_(mask: np.ndarray, size: int, bbox: tuple[int, int, int, int] | None = None) -> np.ndarray:
+    """Morphological opening with a ``size`` square (separable, cheap on full images). With
+    ``bbox`` (a box holding all of the mask's pixels) only that window of the image, the box
+    grown by ``size``, is opened (the same result: where the window reaches the image's border
+    the border is the image's, and its other edges lie in zeros further than the square reaches)."""
     if size <= 1:
         return mask
-    return cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((size, size), np.uint8))
+    k = np.ones((size, size), np.uint8)
+    if bbox is None:
+        return cv2.morphologyEx(mask, cv2.MORPH_OPEN, k)
+    out = np.zeros(mask.shape, dtype=np.uint8)
+    x, y, w, h = grown_box(bbox, size, mask.shape)
+    if w > 0:
+        out[y:y + h, x:x + w] = cv2.morphologyEx(mask[y:y + h, x:x + w], cv2.MORPH_OPEN, k)
+    return out
 
 
-def erode(mask: np.ndarray, size: int) -> np.ndarray:
-    """Erosion with a ``size`` ellipse; the image border does not erode."""
+def erode(mask: np.ndarray, size: int, bbox: tuple[int, int, int, int] | None = None) -> np.ndarray:
+    """Erosion with a ``size`` ellipse; the image border does not erode. ``bbox``: as on_roi."""
     if size <= 1:
         return mask
     k = ellipse(size)
     return on_roi(mask, size // 2 + 1,
-                  lambda m: cv2.erode(m, k, borderType=cv2.BORDER_CONSTANT, borderValue=255))
+                  lambda m: cv2.erode(m, k, borderType=cv2.BORDER_CONSTANT, borderValue=255), bbox)
 
 
-def dilate(mask: np.ndarray, size: int, square: bool = False) -> np.ndarray:
-    """Dilation with a ``size`` ellipse (or square: separable, for large full-image masks)."""
+def dilate(mask: np.ndarray, size: int, square: bool = False,
+           bbox: tuple[int, int, int, int] | None = None) -> np.ndarray:
+    """Dilation with a ``size`` ellipse (or square: separable, for large full-image masks).
+    ``bbox`` (ellipse only): as on_roi."""
     if size <= 1:
         return mask
     if square:
         return cv2.dilate(mask, np.ones((size, size), np.uint8))
     k = ellipse(size)
-    return on_roi(mask, size // 2 + 1, lambda m: cv2.dilate(m, k))
+    return on_roi(mask, size // 2 + 1, lambda m: cv2.dilate(m, k), bbox)
 
 
 @njit(cache=True)
@@ -263,11 +326,31 @@ def _component_centroids(labels, n, depth, ox, oy, ru, rv):
     sums = np.zeros((n, 3), dtype=np.float64)
     for y in range(h):
         Y = y + oy
+        # a run of one label along the row is summed in registers (from and back into its
+        # entries: the same additions in the same order), not through memory pixel by pixel
+        cur = 0
+        a = 0
+        c = 0
+        sx = 0.0
+        sy = 0.0
+        sz = 0.0
         for x in range(w):
             lab = labels[y, x]
+            if lab != cur:
+                area[cur] = a
+                cnt[cur] = c
+                sums[cur, 0] = sx
+                sums[cur, 1] = sy
+                sums[cur, 2] = sz
+                cur = lab
+                a = area[cur]
+                c = cnt[cur]
+                sx = sums[cur, 0]
+                sy = sums[cur, 1]
+                sz = sums[cur, 2]
             if lab == 0:
                 continue
-            area[lab] += 1
+            a += 1
             X = x + ox
             if Y < 0 or Y >= H or X < 0 or X >= W:
                 continue
@@ -275,20 +358,19 @@ def _component_centroids(labels, n, depth, ox, oy, ru, rv):
             if d == 0:
                 continue
             z = d * 0.001
-            sums[lab, 0] += ru[X] * z
-            sums[lab, 1] += rv[Y] * z
-            sums[lab, 2] += z
-            cnt[lab] += 1
+            sx += ru[X] * z
+            sy += rv[Y] * z
+            sz += z
+            c += 1
+        area[cur] = a
+        cnt[cur] = c
+        sums[cur, 0] = sx
+        sums[cur, 1] = sy
+        sums[cur, 2] = sz
+    area[0] = 0  # (the background's entries were only carried along)
+    cnt[0] = 0
+    sums[0] = 0.0
     return area, cnt, sums
-
-
-@njit(cache=True)
-def _write_kept(labels, keep, out):
-    h, w = labels.shape
-    for y in range(h):
-        for x in range(w):
-            if keep[labels[y, x]]:
-                out[y, x] = 255
 
 
 @dataclass
@@ -314,7 +396,8 @@ def select_blobs(labels: np.ndarray, n: int, depth: np.ndarray, origin: tuple[in
     an arm in front of it)."""
     area, cnt, sums = _component_centroids(labels, n, depth, origin[0], origin[1], ru, rv)
     keep = np.zeros(n, dtype=np.bool_)
-    cand = [int(i) for i in np.argsort(-area[1:], kind="stable") + 1 if area[i] >= min_area]
+    order = np.argsort(-area[1:], kind="stable") + 1  # largest first (ties: lower label first)
+    cand = order[area[order] >= min_area].tolist()  # most components are specks below min_area
     cents = {i: sums[i] / cnt[i] for i in cand if cnt[i] > 0}
     ok = [i for i in cand if i in cents and (gate is None or gate.accepts(cents[i]))]
     if not ok:
@@ -333,38 +416,68 @@ def select_blobs(labels: np.ndarray, n: int, depth: np.ndarray, origin: tuple[in
 def _depth_cut(mask, depth, ox, oy, step):
     """The sub-image's depth (int32, one pixel of zero border; 0 off the image and outside the
     mask), the mask without its pixels that have no depth or a neighbour across a depth jump of
-    ``step`` or more, and those left-out mask pixels (flat indices, raster order). Pixels
-    outside the mask are skipped: a mask's bounding box is mostly empty."""
+    ``step`` or more, and those left-out mask pixels (flat indices, raster order). A pixel's
+    test is on the largest and the smallest nonzero depth of its 3x3 window (itself included),
+    from separable row and column passes; the loops are branch-free (vectorised) but for the
+    rare left-out pixels."""
     h, w = mask.shape
     H, W = depth.shape
     d = np.zeros((h + 2, w + 2), dtype=np.int32)
     ya, yb = max(0, -oy), min(h, H - oy)
     xa, xb = max(0, -ox), min(w, W - ox)
     for y in range(ya, yb):
-        for x in range(xa, xb):
-            if mask[y, x] != 0:
-                d[y + 1, x + 1] = np.int32(depth[y + oy, x + ox])
+        # row views indexed from 0 (offset indices keep numba's negative-index checks in the
+        # loop, and the loop scalar)
+        drow = d[y + 1, xa + 1:xb + 1]
+        mrow = mask[y, xa:xb]
+        dep = depth[y + oy, xa + ox:xb + ox]
+        for j in range(xb - xa):
+            drow[j] = np.int32(dep[j]) if mrow[j] != 0 else np.int32(0)
     cut = np.zeros((h, w), dtype=np.uint8)
     istep = np.int32(step)
     todo = np.empty(h * w, dtype=np.int32)  # mask pixels left out (few): reattached afterwards
     nt = 0
+    rmax = np.empty((3, w), dtype=np.int32)  # per row of d (a ring of three) the max / nonzero min of x-1..x+1
+    rmin = np.empty((3, w), dtype=np.int32)
+    left = np.empty(w, dtype=np.uint8)
+    for r in range(2):
+        _row_max_min(d[r], rmax[r], rmin[r])
     for y in range(h):
+        _row_max_min(d[y + 2], rmax[(y + 2) % 3], rmin[(y + 2) % 3])
+        dy = d[y + 1]
+        my = mask[y]
+        cy = cut[y]
         for x in range(w):
-            if mask[y, x] == 0:
-                continue
-            dv = d[y + 1, x + 1]
-            bad = dv == 0
-            if not bad:
-                for ny in range(y, y + 3):  # branch-free inside: the jumps are unpredictable
-                    for nx in range(x, x + 3):
-                        dn = d[ny, nx]
-                        bad |= (dn != 0) & (abs(dn - dv) >= istep)
-            if bad:
+            dv = dy[x + 1]
+            hi = max(rmax[0, x], max(rmax[1, x], rmax[2, x]))
+            lo = min(rmin[0, x], min(rmin[1, x], rmin[2, x]))
+            bad = (dv == 0) | (hi - dv >= istep) | (dv - lo >= istep)
+            inside = my[x] != 0
+            cy[x] = np.uint8(255) if inside & ~bad else np.uint8(0)
+            left[x] = np.uint8(1) if inside & bad else np.uint8(0)
+        for x in range(w):
+            if left[x] != 0:
                 todo[nt] = y * w + x
                 nt += 1
-            else:
-                cut[y, x] = 255
     return d, cut, todo[:nt]
+
+
+_NO_DEPTH_MIN = np.int32(1 << 30)  # stands for "no depth" in a minimum
+
+
+@njit(cache=True)
+def _row_max_min(row, out_max, out_min):
+    """Per x the max and the smallest nonzero value (``_NO_DEPTH_MIN`` if none) of
+    row[x:x + 3] (``row`` has one more element on each side than the outputs)."""
+    for x in range(out_max.shape[0]):
+        a = row[x]
+        b = row[x + 1]
+        c = row[x + 2]
+        out_max[x] = max(a, max(b, c))
+        a = a if a != 0 else _NO_DEPTH_MIN
+        b = b if b != 0 else _NO_DEPTH_MIN
+        c = c if c != 0 else _NO_DEPTH_MIN
+        out_min[x] = min(a, min(b, c))
 
 
 @njit(cache=True)
@@ -421,14 +534,24 @@ def clean(mask: np.ndarray, min_group: int, close_size: int, min_blob: int, n_la
             m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, ellipse(close_size))
         if not use_depth:
             return keep_components(m, min_blob, n_largest)
-        if split_mm > 0:
-            labels, n = depth_components(m, depth, origin, split_mm)
-        else:
-            n, labels = cv2.connectedComponents(m, connectivity=8, ltype=cv2.CV_32S)
         out = np.zeros(m.shape, dtype=np.uint8)
+        # the blobs' steps on their own bounding box: without the specks the colour's box held,
+        # often a third smaller (the same labels: raster order is kept, and outside it there is
+        # neither mask nor label)
+        x, y, w, h = cv2.boundingRect(m)
+        if w == 0:
+            return out
+        blobs = np.ascontiguousarray(m[y:y + h, x:x + w])
+        at = (origin[0] + x, origin[1] + y)
+        if split_mm > 0:
+            labels, n = depth_components(blobs, depth, at, split_mm)
+        else:
+            n, labels = cv2.connectedComponents(blobs, connectivity=8, ltype=cv2.CV_32S)
         if n > 1:
-            keep = select_blobs(labels, n, depth, origin, rays[0], rays[1], min_blob, n_largest, gate, join_m)
-            _write_kept(labels, keep, out)
+            keep = select_blobs(labels, n, depth, at, rays[0], rays[1], min_blob, n_largest, gate, join_m)
+            kept = np.zeros((h, w), dtype=np.uint8)
+            _paint_kept(labels, keep, kept)
+            out[y:y + h, x:x + w] = kept
         return out
 
     return on_roi(mask, close_size // 2 + 1, fn, bbox, with_origin=True)
@@ -443,6 +566,9 @@ class ColourSeeds:
     gown: np.ndarray
     gloves: np.ndarray
     coloured_rows: tuple[int, int]  # first and one-past-last row with any colour (0, 0 = none)
+    # the bounding boxes (x, y, w, h) of ``seed`` and ``table``, as cv2.boundingRect (None: unknown)
+    seed_window: tuple[int, int, int, int] | None = None
+    table_window: tuple[int, int, int, int] | None = None
 
     @property
     def has_colour(self) -> bool:
@@ -488,7 +614,14 @@ def colour_seeds(colour: np.ndarray, cfg: ColourConfig = ColourConfig(), depth: 
                    bbox=boxes[1])
     table = masks[2]
     if cfg.table_open_px > 1:
-        table = open_(table, cfg.table_open_px)
+        table = open_(table, cfg.table_open_px, boxes[2])
     if cfg.table_min_group_px > 1:
         table = keep_components(table, cfg.table_min_group_px)
-    return ColourSeeds(cv2.bitwise_or(gown, gloves), table, gown, gloves, span)
+    # the exact boxes, looked for where they can be: clean's output lies in its ROI (the colour's
+    # box grown by the closing's pad), the table inside its colour's box (a box larger than the
+    # exact one would only make the steps on it slower)
+    pad = cfg.close_px // 2 + 1
+    seed = cv2.bitwise_or(gown, gloves)
+    rois = union_box(grown_box(boxes[0], pad, seed.shape), grown_box(boxes[1], pad, seed.shape))
+    seed_window = bounding_rect(seed, rois)
+    return ColourSeeds(seed, table, gown, gloves, span, seed_window, bounding_rect(table, boxes[2]))

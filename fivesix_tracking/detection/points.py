@@ -35,12 +35,15 @@ def _deproject_mask(mask, depth, ru, rv, dmin, dmax, y0, y1, x0, x1, R, t, b, us
     (x0, x1, y0, y1, z0, z1). One pass into a buffer of the bounding box's size."""
     out = np.empty(((y1 - y0) * (x1 - x0), 3), dtype=np.float32)
     i = 0
+    ru_w = ru[x0:x1]
     for y in range(y0, y1):
-        for x in range(x0, x1):
-            d = depth[y, x]
-            if mask[y, x] != 0 and d >= dmin and d <= dmax and d != 0:
+        mrow = mask[y, x0:x1]  # row views indexed from 0: no negative-index checks in the loop
+        drow = depth[y, x0:x1]
+        for j in range(x1 - x0):
+            d = drow[j]
+            if mrow[j] != 0 and d >= dmin and d <= dmax and d != 0:
                 z = np.float32(d) * np.float32(0.001)
-                px = ru[x] * z
+                px = ru_w[j] * z
                 py = rv[y] * z
                 if use_box:
                     wx = R[0, 0] * px + R[0, 1] * py + R[0, 2] * z + t[0]
@@ -63,10 +66,13 @@ def check_intrinsics(intr: Intrinsics, shape: tuple[int, int]) -> None:
 
 
 def mask_to_points(mask: np.ndarray, depth: np.ndarray, intr: Intrinsics, min_depth_mm: int = 1,
-                   max_depth_mm: int = 65535, T_world_cam: np.ndarray | None = None, box=None) -> np.ndarray:
+                   max_depth_mm: int = 65535, T_world_cam: np.ndarray | None = None, box=None,
+                   window: tuple[int, int, int, int] | None = None) -> np.ndarray:
     """(N, 3) float32 camera-frame points (m) of the mask's pixels with depth in range; with
     ``T_world_cam`` and a workcell-frame ``box`` ((x0,x1),(y0,y1),(z0,z1)) only those inside it
-    (in the same pass: what :func:`filter_points` does first)."""
+    (in the same pass: what :func:`filter_points` does first). ``window``: a pixel box
+    (x, y, w, h) holding all of the mask's pixels, if known (scanned instead of the mask's
+    bounding box: the same points in the same raster order)."""
     if not isinstance(depth, np.ndarray) or depth.ndim != 2 or depth.dtype != np.uint16:
         raise DetectionError(f"depth must be an (H, W) uint16 array, got {getattr(depth, 'dtype', type(depth))} "
                              f"{getattr(depth, 'shape', '')}")
@@ -78,7 +84,7 @@ def mask_to_points(mask: np.ndarray, depth: np.ndarray, intr: Intrinsics, min_de
         mask = mask.astype(bool).astype(np.uint8)
     mask = np.ascontiguousarray(mask)
     ru, rv = _rays(intr)
-    x, y, w, h = cv2.boundingRect(mask)
+    x, y, w, h = cv2.boundingRect(mask) if window is None else window
     R, t, b, use = _box_args(T_world_cam, box)
     return _deproject_mask(mask, np.ascontiguousarray(depth), ru, rv, int(min_depth_mm), int(max_depth_mm),
                            y, y + h, x, x + w, R, t, b, use)
@@ -132,13 +138,52 @@ def _within(points, c, r2):
     return keep
 
 
+@njit(cache=True)
+def _subsample_median(points, step):
+    """Per axis the median of points[::step] (float32), as np.median gives it: the middle
+    value, or the float32 mean of the two middle ones, NaN if the axis has any (one numba call
+    instead of numpy's partition/mean machinery, several times its cost on 2000 points)."""
+    m = (points.shape[0] + step - 1) // step
+    col = np.empty(m, dtype=np.float32)
+    out = np.empty(3, dtype=np.float32)
+    for a in range(3):
+        for j in range(m):
+            col[j] = points[j * step, a]
+        if np.isnan(col).any():
+            out[a] = np.nan  # as np.median
+        elif m % 2 == 1:
+            out[a] = np.partition(col, m // 2)[m // 2]
+        else:
+            s = np.partition(col, (m // 2 - 1, m // 2))
+            out[a] = (s[m // 2 - 1] + s[m // 2]) / np.float32(2.0)
+    return out
+
+
+@njit(cache=True)
+def _compact_within(points, c, r2):
+    """_compact(points, _within(points, c, r2)) in one pass (the same test, in float32)."""
+    n = points.shape[0]
+    out = np.empty((n, 3), dtype=np.float32)
+    j = 0
+    for i in range(n):
+        dx = points[i, 0] - c[0]
+        dy = points[i, 1] - c[1]
+        dz = points[i, 2] - c[2]
+        if dx * dx + dy * dy + dz * dz <= r2:
+            out[j, 0] = points[i, 0]
+            out[j, 1] = points[i, 1]
+            out[j, 2] = points[i, 2]
+            j += 1
+    return out[:j].copy()
+
+
 def near_centre(points: np.ndarray, max_distance_m: float) -> np.ndarray:
     """Boolean keep-mask: within ``max_distance_m`` of the robust centre (per-axis median)."""
     n = len(points)
     if n == 0 or max_distance_m <= 0:
         return np.ones(n, dtype=bool)
     p = np.ascontiguousarray(points, dtype=np.float32)
-    c = np.median(p[:: max(1, n // 2000)], axis=0).astype(np.float32)  # a subsample is plenty
+    c = _subsample_median(p, max(1, n // 2000))  # a subsample is plenty
     return _within(p, c, np.float32(max_distance_m) ** 2)
 
 
@@ -193,7 +238,8 @@ def filter_points(points_cam: np.ndarray, cfg: PointsConfig, T_world_cam: np.nda
         R, t, b, _ = _box_args(T_world_cam, cfg.workcell_box)
         p = _compact(p, _box_keep(p, R, t, b))
     if cfg.max_distance_from_centre_m > 0 and len(p):
-        p = _compact(p, near_centre(p, cfg.max_distance_from_centre_m))
+        c = _subsample_median(p, max(1, len(p) // 2000))  # near_centre's centre, kept in one pass
+        p = _compact_within(p, c, np.float32(cfg.max_distance_from_centre_m) ** 2)
     return p
 
 

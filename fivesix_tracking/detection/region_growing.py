@@ -32,7 +32,7 @@ import cv2
 import numpy as np
 from numba import njit
 
-from .colour import ColourSeeds, close, dilate, erode
+from .colour import ColourSeeds, bounding_rect, close, dilate, erode, grown_box
 from .config import DetectionError, GrowingConfig
 
 
@@ -66,21 +66,21 @@ def _grow_kernel(depth, seed, exclude, limit, use_limit, step, offs, max_iter, b
     its direction (0 = the thesis). Returns (iterations, saturated, bounding box of the grown
     pixels as y0, y1, x0, x1)."""
     H, W = depth.shape
-    visited = np.zeros((H, W), dtype=np.uint8)
+    # visited or excluded: a neighbour that is either ends the look the same way, so one array
+    # (one load per look) holds both
+    closed = exclude.copy()
     queue = np.empty(H * W, dtype=np.int32)
     tail = 0
     for y in range(y0, y1):
         for x in range(x0, x1):
-            if seed[y, x] != 0:
-                visited[y, x] = 1
-    for y in range(y0, y1):
-        for x in range(x0, x1):
             if seed[y, x] == 0:
                 continue
+            closed[y, x] = 1
             if (y == 0 or x == 0 or y == H - 1 or x == W - 1 or seed[y - 1, x] == 0 or seed[y + 1, x] == 0
                     or seed[y, x - 1] == 0 or seed[y, x + 1] == 0):
                 queue[tail] = y * W + x
                 tail += 1
+    n_seeds = tail  # the pixels queued later passed the tests below when they were grown into
     head = 0
     it = 0
     K = offs.shape[0]
@@ -96,8 +96,8 @@ def _grow_kernel(depth, seed, exclude, limit, use_limit, step, offs, max_iter, b
         y = p // W
         x = p - y * W
         ds = np.int64(depth[y, x])
-        if (ds == 0 or exclude[y, x] != 0 or (use_limit and ds >= limit[y, x])
-                or (use_zone and not _in_zone(zrays, zorg, zbox, y, x, ds))):
+        if head <= n_seeds and (ds == 0 or exclude[y, x] != 0 or (use_limit and ds >= limit[y, x])
+                                or (use_zone and not _in_zone(zrays, zorg, zbox, y, x, ds))):
             continue
         for k in range(K):
             ny = y
@@ -106,7 +106,7 @@ def _grow_kernel(depth, seed, exclude, limit, use_limit, step, offs, max_iter, b
             for _ in range(bridge + 1):  # through holes (no depth), up to ``bridge`` of them
                 ny += offs[k, 0]
                 nx += offs[k, 1]
-                if ny < 0 or ny >= H or nx < 0 or nx >= W or visited[ny, nx] != 0 or exclude[ny, nx] != 0:
+                if ny < 0 or ny >= H or nx < 0 or nx >= W or closed[ny, nx] != 0:
                     dn = -1
                     break
                 dn = np.int64(depth[ny, nx])
@@ -117,7 +117,7 @@ def _grow_kernel(depth, seed, exclude, limit, use_limit, step, offs, max_iter, b
             if use_zone and not _in_zone(zrays, zorg, zbox, ny, nx, dn):
                 continue
             if abs(ds - dn) < step:
-                visited[ny, nx] = 1
+                closed[ny, nx] = 1
                 grown[ny, nx] = 255
                 queue[tail] = ny * W + nx
                 tail += 1
@@ -191,11 +191,13 @@ def _mask_u8(name: str, m: np.ndarray | None, shape: tuple[int, int]) -> np.ndar
 def grow_region(depth: np.ndarray, seed_mask: np.ndarray, exclude: np.ndarray | None = None, *,
                 step_mm: float = 100.0, neighbourhood: int = 8, adjacency: int = 1,
                 max_iterations: int = 1_000_000, limit_mm: np.ndarray | None = None,
-                bridge_holes: int = 0, zone: "Zone | None" = None) -> GrowResult:
+                bridge_holes: int = 0, zone: "Zone | None" = None,
+                seed_bbox: tuple[int, int, int, int] | None = None) -> GrowResult:
     """Algorithm 1 (see the module docstring). ``seed_mask``/``exclude``: (H, W) nonzero = set;
     ``limit_mm``: (H, W) uint16, pixels with depth >= limit are excluded (0 there = excluded);
     ``bridge_holes``: look through up to this many pixels without depth (0 = the thesis);
-    ``zone``: pixels whose 3D point is outside this workcell box are excluded."""
+    ``zone``: pixels whose 3D point is outside this workcell box are excluded;
+    ``seed_bbox``: the seed mask's exact bounding box (x, y, w, h), if the caller knows it."""
     depth = check_depth(depth)
     shape = depth.shape
     seed = _mask_u8("seed_mask", seed_mask, shape)
@@ -211,7 +213,7 @@ def grow_region(depth: np.ndarray, seed_mask: np.ndarray, exclude: np.ndarray | 
     if not np.isfinite(step_mm) or step_mm <= 0:
         raise DetectionError(f"step_mm must be a positive number, got {step_mm!r}")
     grown = np.zeros(shape, dtype=np.uint8)
-    sx, sy, sw, sh = cv2.boundingRect(seed)
+    sx, sy, sw, sh = cv2.boundingRect(seed) if seed_bbox is None else seed_bbox
     if max_iterations < 1 or sw == 0:
         return GrowResult(grown, 0, bool(sw > 0 and max_iterations < 1), (sx, sy, sw, sh))
     if int(bridge_holes) < 0:
@@ -308,16 +310,18 @@ def strip_exclusion(shape: tuple[int, int], coloured_rows: tuple[int, int]) -> n
 
 
 def table_exclusion(table: np.ndarray, depth: np.ndarray, dilate_px: int, front_mm: float = 0.0,
-                    above_mm: np.ndarray | None = None) -> np.ndarray:
+                    above_mm: np.ndarray | None = None,
+                    bbox: tuple[int, int, int, int] | None = None) -> np.ndarray:
     """The table mask dilated by ``dilate_px`` (thesis: against trailing table pixels of the
     colour/depth lag). Not in the thesis: with ``front_mm`` > 0 the dilation does not cover
     pixels more than ``front_mm`` in front of the nearest table pixel around them (an arm
     reaching over the table keeps its rim); with ``above_mm`` (per pixel the depth nearer than
     which the point is above the table's top, points.floor_limit_mm) green pixels above the
     table are not table (an arm that moved between the colour and the depth capture shows the
-    drape's colour)."""
+    drape's colour). ``bbox``: the table's bounding box if known (ColourSeeds.table_window), or
+    any box holding all its pixels (the same result, slower the larger it is)."""
     H, W = table.shape
-    x, y, w, h = cv2.boundingRect(table)
+    x, y, w, h = cv2.boundingRect(table) if bbox is None else bbox
     out = np.zeros((H, W), dtype=np.uint8)
     if w == 0:
         return out
@@ -376,6 +380,19 @@ def _release_in_front(ex, table, depth, nearest, front):
                     ex[y, x] = 0
 
 
+@njit(cache=True)
+def _clear_where(ex, a, b, window):
+    """a[ex != 0] = 0 and b[ex != 0] = 0 (uint8 images) inside ``window`` (x, y, w, h), which
+    holds all of their nonzero pixels: two cv2.bitwise_and with the inverted ``ex`` in one pass
+    over the window instead of three over the image."""
+    x0, y0, w, h = window
+    for y in range(y0, y0 + h):
+        for x in range(x0, x0 + w):
+            if ex[y, x] != 0:
+                a[y, x] = 0
+                b[y, x] = 0
+
+
 def grow_from_colour(depth: np.ndarray, seeds: ColourSeeds, cfg: GrowingConfig = GrowingConfig(),
                      limit_mm: np.ndarray | None = None, exclude: np.ndarray | None = None,
                      table_excl: np.ndarray | None = None) -> PersonGrow:
@@ -387,7 +404,8 @@ def grow_from_colour(depth: np.ndarray, seeds: ColourSeeds, cfg: GrowingConfig =
     shape = depth.shape
     if seeds.seed.shape != shape:
         raise DetectionError(f"colour seeds are {seeds.seed.shape}, depth is {shape}")
-    seed = erode(seeds.seed, cfg.seed_erode_px)
+    win = seeds.seed_window  # the colour seeds' bounding box; the eroded seeds lie inside it
+    seed = erode(seeds.seed, cfg.seed_erode_px, win)
     excl = (table_exclusion(seeds.table, depth, cfg.table_dilate_px, cfg.table_front_mm) if table_excl is None
             else table_excl)
     ex = None
@@ -404,13 +422,11 @@ def grow_from_colour(depth: np.ndarray, seeds: ColourSeeds, cfg: GrowingConfig =
         excl[max(r1, r0):] = 255
     res = grow_region(depth, seed, excl, step_mm=cfg.depth_step_mm, neighbourhood=cfg.neighbourhood,
                       adjacency=cfg.adjacency, max_iterations=cfg.max_iterations, limit_mm=limit_mm,
-                      bridge_holes=cfg.bridge_holes)
+                      bridge_holes=cfg.bridge_holes, seed_bbox=None if win is None else bounding_rect(seed, win))
     pre = cv2.bitwise_or(seed, res.grown)
     mask = close(pre, cfg.close_px, res.bbox)
-    if ex is not None:
-        keep = cv2.bitwise_not(ex)
-        mask = cv2.bitwise_and(mask, keep)
-        pre = cv2.bitwise_and(pre, keep)
+    if ex is not None:  # both are fresh arrays, zero outside the closing's ROI
+        _clear_where(ex, mask, pre, grown_box(res.bbox, cfg.close_px // 2 + 1, shape))
     # the closing fills gaps between body parts for the 2D mask; the pixels it adds that have
     # depth mostly see the background through the gap, so the points come from before it
     return PersonGrow(mask, pre if cfg.points_before_close else mask, seed, excl, res)

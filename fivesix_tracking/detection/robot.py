@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .colour import close
+from .colour import bounding_rect, close, grown_box
 from .config import DetectionError, RobotConfig
 from .region_growing import GrowResult, Zone, check_depth, grow_region
 
@@ -27,6 +27,7 @@ class RobotSegmentation:
     mask: np.ndarray  # (H, W) uint8 0/255
     seeds: np.ndarray  # the seed pixels used
     result: GrowResult | None
+    window: tuple[int, int, int, int] = (0, 0, 0, 0)  # a box (x, y, w, h) holding all of mask's pixels
 
 
 def _box_window(seed_box, shape: tuple[int, int]) -> tuple[int, int, int, int]:
@@ -64,20 +65,23 @@ def segment_robot(depth: np.ndarray, cfg: RobotConfig, exclude: np.ndarray | Non
     ``zone``: the robot's reach (region_growing.Zone of ``cfg.zone``), needs the extrinsics."""
     depth = check_depth(depth)
     seeds = robot_seeds(depth, cfg)
+    box = _box_window(cfg.seed_box, seeds.shape)  # seeds are only inside the box
+    bx, by, bw, bh = box
     if exclude is not None:
         exclude = np.asarray(exclude)
         if exclude.shape != seeds.shape:
             raise DetectionError(f"exclude is {exclude.shape}, expected the depth image's {seeds.shape}")
-        x, y, w, h = _box_window(cfg.seed_box, seeds.shape)  # seeds are only inside the box
-        win = seeds[y:y + h, x:x + w]
-        win[exclude[y:y + h, x:x + w] != 0] = 0
-    if zone is not None and seeds.any():  # a raised hand in the seed box is not the robot
-        x, y, w, h = cv2.boundingRect(seeds)
+        win = seeds[by:by + bh, bx:bx + bw]
+        win[exclude[by:by + bh, bx:bx + bw] != 0] = 0
+    if zone is not None and seeds[by:by + bh, bx:bx + bw].any():  # a raised hand in the seed box is not the robot
+        x, y, w, h = bounding_rect(seeds, box)
         win = seeds[y:y + h, x:x + w]
         win[~zone.contains(depth, slice(y, y + h), slice(x, x + w))] = 0
-    if not seeds.any():
+    if not seeds[by:by + bh, bx:bx + bw].any():
         return RobotSegmentation(np.zeros_like(seeds), seeds, None)
     res = grow_region(depth, seeds, exclude, step_mm=cfg.depth_step_mm, neighbourhood=cfg.neighbourhood,
-                      adjacency=cfg.adjacency, max_iterations=cfg.max_iterations, zone=zone)
+                      adjacency=cfg.adjacency, max_iterations=cfg.max_iterations, zone=zone,
+                      seed_bbox=bounding_rect(seeds, box))
     mask = close(cv2.bitwise_or(seeds, res.grown), cfg.close_px, res.bbox)
-    return RobotSegmentation(mask, seeds, res)
+    # the closing's output lies in its ROI: the seeds' and grown pixels' box grown by its pad
+    return RobotSegmentation(mask, seeds, res, grown_box(res.bbox, cfg.close_px // 2 + 1, seeds.shape))

@@ -129,6 +129,7 @@ class PersonSegmenter:
         info: dict[str, Any] = {}
         saturated = False
         robot = None
+        window = None  # a box holding all of the points mask's pixels, if known
         if self.mode == "colour":
             if colour is None:
                 raise DetectionError("colour mode needs the registered colour image")
@@ -141,15 +142,17 @@ class PersonSegmenter:
                 return _empty_result(self.shape, STATUS_NO_COLOUR)
             # the robot first, kept off the table and the person's colour
             table_ex = table_exclusion(seeds.table, depth, cfg.growing.table_dilate_px, cfg.growing.table_front_mm,
-                                       self._table_top)
+                                       self._table_top, bbox=seeds.table_window)
             robot = segment_robot(depth, cfg.robot, cv2.bitwise_or(table_ex, seeds.seed), self._robot_zone)
-            robot_excl = dilate(robot.mask, cfg.robot.remove_dilate_px) if robot.result is not None else None
+            robot_excl = (dilate(robot.mask, cfg.robot.remove_dilate_px, bbox=robot.window)
+                          if robot.result is not None else None)
             if not seeds.seed.any():
                 z = np.zeros(self.shape, np.uint8)
                 return self._finish(z, z, robot, depth, organised_points, STATUS_NO_SEEDS, False, info)
             floor = self._floor if cfg.growing.use_floor else None
             grow = grow_from_colour(depth, seeds, cfg.growing, floor, robot_excl, table_ex)
             mask, pmask = grow.mask, grow.points_mask
+            window = grow.result.bbox  # the seeds' and grown pixels' box: the points mask is inside it
             saturated = grow.result.saturated
             info["iterations"] = grow.result.iterations
         else:
@@ -161,22 +164,23 @@ class PersonSegmenter:
             mask, raw = self.background.foreground(depth, limit_mm=floor, min_depth_mm=cfg.points.min_depth_mm,
                                                    with_raw=True)  # raw: the pixels for the points
             if robot.result is not None:
-                keep_out = cv2.bitwise_not(dilate(robot.mask, cfg.robot.remove_dilate_px))
+                keep_out = cv2.bitwise_not(dilate(robot.mask, cfg.robot.remove_dilate_px, bbox=robot.window))
                 mask = cv2.bitwise_and(mask, keep_out)
                 raw = cv2.bitwise_and(raw, keep_out)
             pmask = raw if cfg.background.points_before_close else mask
-        return self._finish(mask, pmask, robot, depth, organised_points, None, saturated, info)
+        return self._finish(mask, pmask, robot, depth, organised_points, None, saturated, info, window)
 
-    def _finish(self, mask, pmask, robot, depth, organised_points, status, saturated, info) -> SegmentationResult:
-        points = self._points(pmask, depth, organised_points)
-        robot_points = (self._points(robot.mask, depth, organised_points, filter_far=False)
+    def _finish(self, mask, pmask, robot, depth, organised_points, status, saturated, info,
+                window=None) -> SegmentationResult:
+        points = self._points(pmask, depth, organised_points, window=window)
+        robot_points = (self._points(robot.mask, depth, organised_points, filter_far=False, window=robot.window)
                         if robot.result is not None else np.zeros((0, 3), np.float32))
         if status is None:
             status = STATUS_OK if len(points) else STATUS_EMPTY
         return SegmentationResult(mask, points, robot.mask, robot_points, status, saturated, info)
 
     def _points(self, mask: np.ndarray, depth: np.ndarray, organised: np.ndarray | None,
-                filter_far: bool = True) -> np.ndarray:
+                filter_far: bool = True, window: tuple[int, int, int, int] | None = None) -> np.ndarray:
         pc = self.config.points
         if organised is not None:
             pts = organised_to_points(mask, organised, pc.min_depth_mm * 1e-3, pc.max_depth_mm * 1e-3)
@@ -184,7 +188,8 @@ class PersonSegmenter:
                 pts = filter_points(pts, pc, self.T_world_cam)
             return pts
         box = pc.workcell_box if filter_far else None  # the box test inside the deprojection
-        pts = mask_to_points(mask, depth, self.intrinsics, pc.min_depth_mm, pc.max_depth_mm, self.T_world_cam, box)
+        pts = mask_to_points(mask, depth, self.intrinsics, pc.min_depth_mm, pc.max_depth_mm, self.T_world_cam, box,
+                             window)
         if filter_far:
             pts = filter_points(pts, pc, None)  # the distance from the centre (the box is done)
         return pts
