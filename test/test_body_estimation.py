@@ -475,3 +475,17 @@ def test_one_sided_section_takes_its_long_axis():
         left = j[L_SHOULDER] - j[R_SHOULDER]
         errs.append(math.degrees(_yaw_err(s.yaw, math.atan2(-left[0], left[1]))))
     assert np.median(errs) < 8.0, errs
+
+
+def test_a_section_of_few_points_does_not_overrule():
+    """Only a sound section (a trunk's aspect, 100 inner points, 70% of its perimeter) may
+    overrule the prior: in the 5six data a section of 55 points, arms across it, came out 90
+    degrees off with an aspect of 2.3 and turned the track (without camera 2, 0.90 -> 0.92)."""
+    H = 1.75
+    j = body_joints(H, pose="down")
+    for step, overrules in ((1, True), (8, False)):
+        cloud = body_cloud(j, H, rng=np.random.default_rng(2))[::step]
+        s = be.estimate_torso(cloud)
+        diag = {}
+        be.estimate_torso(cloud, prior=s.moved(yaw=math.radians(60.0)), diag=diag)
+        assert diag["prior_overruled"] is overrules, len(diag["section"].inner)

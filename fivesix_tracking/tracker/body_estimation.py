@@ -841,6 +841,9 @@ class EstimatorSettings:
     # ``overrule_gap`` off its long axis (a track that turned away from the data keeps turning)
     overrule_aspect: float = 1.2
     overrule_gap: float = math.radians(35.0)
+    overrule_min_inner: int = 100  # ... and holds this many inner points
+    overrule_min_coverage: float = 0.7  # ... around this share of its perimeter
+    max_aspect: float = 2.0  # a more elongated section is no trunk (arms across it, few points)
     # a shoulder line more than this off the prior's: its side is chosen as without a prior
     side_gap: float = math.radians(60.0)
     # a section at least this elongated gives the shoulder line by its long axis when the mirror
@@ -1110,8 +1113,11 @@ def estimate_torso(cloud: np.ndarray, prior: TorsoState | None = None, arm_point
         centre = c0 + ell.centre
         major = ell.axes[0]
         yaw_e = math.atan2(-major[0], major[1]) % math.pi  # major = left: forward = left x up
-        overruled = prior is not None and ell.aspect >= st.overrule_aspect and \
-            _line_gap(prior.yaw, yaw_e) > st.overrule_gap
+        # a section that may overrule: elongated as a trunk is (not more: a corrupt one), with
+        # enough inner points all round
+        sound = st.overrule_aspect <= ell.aspect <= st.max_aspect and len(ell.inner) >= st.overrule_min_inner \
+            and ell.coverage >= st.overrule_min_coverage
+        overruled = prior is not None and sound and _line_gap(prior.yaw, yaw_e) > st.overrule_gap
         if prior is not None and not overruled:
             yaw0, span = prior.yaw % math.pi, st.prior_yaw_window
         elif ell.aspect >= st.min_aspect:
@@ -1127,7 +1133,7 @@ def estimate_torso(cloud: np.ndarray, prior: TorsoState | None = None, arm_point
             centre = centre + shift * np.array([-math.sin(yaw_line), math.cos(yaw_line)])
             conf *= float(np.clip(share / 0.6, 0.3, 1.0))
             diag.update(sagittal=(yaw_line, shift, share), ellipse_yaw=yaw_e)
-            if ell.aspect >= st.ellipse_aspect and _line_gap(yaw_line, yaw_e) > st.sagittal_gap:
+            if st.ellipse_aspect <= ell.aspect <= st.max_aspect and _line_gap(yaw_line, yaw_e) > st.sagittal_gap:
                 # a section seen from one side mirrors best about a turned axis; an elongated
                 # one's long axis is the better line then
                 yaw_line = yaw_e if abs(wrap_angle(yaw_e - yaw_line)) < 0.5 * math.pi else yaw_e + math.pi
