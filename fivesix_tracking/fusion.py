@@ -358,13 +358,10 @@ def _knn_cells(X, Y, Z, C, cell, k, max_shell, cstart, ccount, c0, c1, tkeys, ts
 
 
 @njit(cache=True)
-def _knn_mean(points, cell, k, max_shell, n_chunks, offs):
-    """Mean distance to the k nearest other points, cell by cell: the points are sorted by cell,
-    the 27 cells around a cell looked up once for all its points; a point whose k-th distance is
-    not yet certain (beyond its cell's margin + one cell) continues shell by shell."""
+def _gather_sorted(points, coords, order):
+    """The points and their cells in ``order`` (the cell-sorted order the k-NN kernels scan):
+    (n, 3) float64 rows, the three float32 coordinate columns, (n, 3) int64 cells."""
     n = points.shape[0]
-    coords, tkeys, tstart, tcount, order = _build_grid(points, cell)
-    size = tkeys.shape[0]
     P = np.empty((n, 3), dtype=np.float64)
     X = np.empty(n, dtype=np.float32)
     Y = np.empty(n, dtype=np.float32)
@@ -381,6 +378,18 @@ def _knn_mean(points, cell, k, max_shell, n_chunks, offs):
         C[m, 0] = coords[i, 0]
         C[m, 1] = coords[i, 1]
         C[m, 2] = coords[i, 2]
+    return P, X, Y, Z, C
+
+
+@njit(cache=True)
+def _knn_mean(points, cell, k, max_shell, n_chunks, offs):
+    """Mean distance to the k nearest other points, cell by cell: the points are sorted by cell,
+    the 27 cells around a cell looked up once for all its points; a point whose k-th distance is
+    not yet certain (beyond its cell's margin + one cell) continues shell by shell."""
+    n = points.shape[0]
+    coords, tkeys, tstart, tcount, order = _build_grid(points, cell)
+    size = tkeys.shape[0]
+    P, X, Y, Z, C = _gather_sorted(points, coords, order)
     ident = np.arange(n)
     nocc = 0
     for s in range(size):
@@ -605,22 +614,7 @@ def _knn_mean_dense(points, coords, lo, dims, pad, cell, k, max_shell):
     ``dims`` the box of cells padded by ``pad`` >= max_shell on every side)."""
     n = points.shape[0]
     start, order, lin = _sort_by_dense_cell(points, coords, lo, dims, pad)
-    P = np.empty((n, 3), dtype=np.float64)
-    X = np.empty(n, dtype=np.float32)
-    Y = np.empty(n, dtype=np.float32)
-    Z = np.empty(n, dtype=np.float32)
-    C = np.empty((n, 3), dtype=np.int64)
-    for m in range(n):
-        i = order[m]
-        P[m, 0] = points[i, 0]
-        P[m, 1] = points[i, 1]
-        P[m, 2] = points[i, 2]
-        X[m] = points[i, 0]
-        Y[m] = points[i, 1]
-        Z[m] = points[i, 2]
-        C[m, 0] = coords[i, 0]
-        C[m, 1] = coords[i, 1]
-        C[m, 2] = coords[i, 2]
+    P, X, Y, Z, C = _gather_sorted(points, coords, order)
     out_sorted = np.empty(n, dtype=np.float64)
     _knn_dense_cells(X, Y, Z, P, C, lin, start, dims[1] * dims[2], dims[2], cell, k, max_shell, out_sorted)
     out = np.empty(n, dtype=np.float64)

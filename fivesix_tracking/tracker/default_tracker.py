@@ -38,9 +38,10 @@ The optional TrackResult fields: ``sigma`` (the spread of the good hypotheses, a
 ``min_joint_sigma``), ``predicted``/``predicted_sigma`` ``horizon_s`` ahead from
 :class:`.prediction.JointPredictor` (a Kalman filter per joint).
 
-Measured (the issue-6 report): 30 synthetic 5six sequences of 40 frames, accuracy@10cm 0.99
-given the true torso, 0.94 with the TorsoTracker as it stood; the arm stage takes 6-9 ms a frame
-on the loaded 2-core machine (the torso estimate another 6-10 ms).
+Measured (README, "The default profile against the seed"): all 30 synthetic 5six sequences,
+accuracy@10cm 0.986 and mean error 32 mm with the TorsoTracker (``bench/default_vs_seed.py``),
+0.991 / 24 mm given the true torso and bones (``bench/torso_bench.py --true-torso``); about
+10 ms a frame on the idle 2-core machine, the torso estimate 2-3 ms of it.
 """
 
 from __future__ import annotations
