@@ -238,7 +238,7 @@ def run(args: Any) -> int:
     from .launcher import PROFILE_ENV, LaunchError, ProcessGraph, clean_stale_shm, graph_env, plan
     from .live_score import LiveScore, live_line, summary_lines
     from .nodes.monitor import DemoMonitor
-    from .nodes.runtime import configure_process
+    from .nodes.runtime import configure_process, teardown
 
     r = _Run(args)
     t_begin = time.monotonic()
@@ -383,12 +383,7 @@ def run(args: Any) -> int:
                 snap = node.snapshot()
             except Exception as exc:  # noqa: BLE001 - the summary matters more than the picture
                 warn(f"fivesix demo: no snapshot: {type(exc).__name__}: {exc}")
-            if executor is not None:
-                executor.remove_node(node)
-            node.destroy_node()
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
-        rclpy.try_shutdown(context=ctx)
+        teardown(executor, [node] if node is not None else [], ctx)
         launch_log.close()
 
     # ------------------------------------------------------------------ the end

@@ -435,7 +435,7 @@ def run_nodes(node_factories: Sequence[NodeFactory], args: list[str] | None = No
         code = _spin(executor, nodes, stop, label)
         return code
     finally:
-        _teardown(executor, nodes, ctx)
+        teardown(executor, nodes, ctx)
         for s, h in previous.items():
             signal.signal(s, h)
 
@@ -461,7 +461,9 @@ def _spin(executor: SingleThreadedExecutor, nodes: list[Node], stop: threading.E
     return EXIT_OK
 
 
-def _teardown(executor: SingleThreadedExecutor | None, nodes: list[Node], ctx: Context) -> None:
+def teardown(executor: SingleThreadedExecutor | None, nodes: list[Node], ctx: Context) -> None:
+    """Stop (``node.stop()`` where a node has one), remove and destroy ``nodes`` in reverse
+    order, shut the executor (None: none) and the context down."""
     for node in reversed(nodes):
         stop_node = getattr(node, "stop", None)
         if stop_node is not None:
