@@ -28,6 +28,15 @@ class BodyConfigError(ValueError):
     """A body config is missing, malformed or lacks a key; the message names the path and key."""
 
 
+def shoulder_of(body: Any, side: str) -> np.ndarray:
+    """``body.right_shoulder`` or ``body.left_shoulder`` by ``side`` (a BodyConfig, a TorsoState)."""
+    if side == "right":
+        return body.right_shoulder
+    if side == "left":
+        return body.left_shoulder
+    raise ValueError(f"side must be 'right' or 'left', got {side!r}")
+
+
 @dataclass(frozen=True)
 class BodyConfig:
     """The fixed joints of one subject (workcell frame, metres)."""
@@ -43,11 +52,7 @@ class BodyConfig:
 
     def shoulder(self, side: str) -> np.ndarray:
         """The shoulder of ``side`` (``"right"`` or ``"left"``)."""
-        if side == "right":
-            return self.right_shoulder
-        if side == "left":
-            return self.left_shoulder
-        raise ValueError(f"side must be 'right' or 'left', got {side!r}")
+        return shoulder_of(self, side)
 
     @property
     def shoulder_width(self) -> float:

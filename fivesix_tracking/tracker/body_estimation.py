@@ -59,7 +59,7 @@ import numba as nb
 import numpy as np
 
 from ..joints import CHEST, HEAD, L_SHOULDER, N_JOINTS, NECK, R_SHOULDER
-from .body_config import BodyConfig
+from .body_config import BodyConfig, shoulder_of
 
 # -- anthropometric ratios (see the module docstring) -------------------------------------------
 HIP_FRACTION = 0.52  # the pivot the upper body leans about (Winter: trochanter 0.530 H)
@@ -171,11 +171,7 @@ class TorsoState:
         return j
 
     def shoulder(self, side: str) -> np.ndarray:
-        if side == "right":
-            return self.right_shoulder
-        if side == "left":
-            return self.left_shoulder
-        raise ValueError(f"side must be 'right' or 'left', got {side!r}")
+        return shoulder_of(self, side)
 
     def body_config(self) -> BodyConfig:
         """The five torso joints as a :class:`.body_config.BodyConfig` (for the KinematicTree and
@@ -1657,7 +1653,8 @@ class TorsoTracker:
         self.max_yaw_jump = float(max_yaw_jump)
         self.max_freeze_s = float(max_freeze_s)
         self.bones_after_s = 0.5  # before the bones are measured (the speed must be known first)
-        self.walk_window_s = 1.0  # the walking direction: the mean velocity over this long (at least 0.6 s)
+        self.walk_window_s = 1.0  # the walking direction: the mean velocity over this long ...
+        self.walk_min_s = 0.6  # ... and at least this long
         if bones is None or bones is True:
             bones = BoneLengthEstimator()
         self.bones: BoneLengthEstimator | None = bones or None
@@ -1751,11 +1748,11 @@ class TorsoTracker:
 
     def _walk_velocity(self, prior: TorsoState, stamp_ns: int) -> np.ndarray:
         """(3,) the mean chest velocity from the oldest position of the last ``walk_window_s``
-        (at least 0.6 s old) to the prediction at ``stamp_ns``; zero without one that old or
+        (at least ``walk_min_s`` old) to the prediction at ``stamp_ns``; zero without one that old or
         when the filter's velocity is slower than walking or not the same way."""
         while self._trail and (stamp_ns - self._trail[0][0]) * 1e-9 > self.walk_window_s:
             self._trail.popleft()
-        if not self._trail or (stamp_ns - self._trail[0][0]) * 1e-9 < 0.6:
+        if not self._trail or (stamp_ns - self._trail[0][0]) * 1e-9 < self.walk_min_s:
             return np.zeros(3)
         t0, xy0 = self._trail[0]
         v = (prior.chest[:2] - xy0) / ((stamp_ns - t0) * 1e-9)
