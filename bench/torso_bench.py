@@ -16,6 +16,7 @@ Reads the fused clouds cached by bench/table_4_2.py (.cache/fused; detects what 
 import argparse
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -120,17 +121,18 @@ def main() -> None:
     run(cached_dataset(a.subjects, a.actions, a.cache), a.frames, a.true_torso, a.markdown)
 
 
+def first_sets(d: SequenceData, n: int) -> SequenceData:
+    """``d`` cut to its first ``n`` fused sets and the ground truth up to the last of them."""
+    gt = d.gt_stamp <= d.set_stamps[:n][-1]
+    return replace(d, set_stamps=d.set_stamps[:n], clouds=d.clouds[:n], cameras_in_set=d.cameras_in_set[:n],
+                   gt_t=d.gt_t[gt], gt_stamp=d.gt_stamp[gt], gt_joints=d.gt_joints[gt], gt_observed=d.gt_observed[gt],
+                   arm_surface=None)
+
+
 def run(datas: list, frames: int | None = None, true_torso: bool = False, markdown: bool = False) -> dict:
     """Track ``datas`` with the default tracker and print (and return) the rows and summary."""
     if frames:
-        from dataclasses import replace
-        datas = [replace(d, set_stamps=d.set_stamps[:frames], clouds=d.clouds[:frames],
-                         cameras_in_set=d.cameras_in_set[:frames],
-                         gt_t=d.gt_t[d.gt_stamp <= d.set_stamps[:frames][-1]],
-                         gt_stamp=d.gt_stamp[d.gt_stamp <= d.set_stamps[:frames][-1]],
-                         gt_joints=d.gt_joints[d.gt_stamp <= d.set_stamps[:frames][-1]],
-                         gt_observed=d.gt_observed[d.gt_stamp <= d.set_stamps[:frames][-1]], arm_surface=None)
-                 for d in datas]
+        datas = [first_sets(d, frames) for d in datas]
     seqs, outs = [], []
     for d in datas:
         source = TrueTorso(d) if true_torso else Recording()
