@@ -339,7 +339,7 @@ class DetectionScorer:
                 del self._gt[k]
 
     def score(self, fs, groups: dict) -> None:
-        from .detection.scoring import score_frame
+        from .detection_scoring import score_frame
 
         views, masks = [], {}
         for cam, seg in fs.per_camera.items():

@@ -12,16 +12,16 @@ from __future__ import annotations
 import time
 from collections import defaultdict
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterable, Iterator
+from typing import Any, Iterable, Iterator
 
 import numpy as np
 
-from .camera import Intrinsics
 from .config import CameraConfig
-from .detection.segmenter import PersonSegmenter, SegmentationResult
+from .detection.camera_stage import CameraStage, SyncedFrame
+from .detection.segmenter import SegmentationResult
 from .fusion import CloudFusion, FusionConfig
 from .set_assembler import SetAssembler
-from .sync import ApproximateTimeSynchronizer
+from .set_fusion import SetFusion
 
 DEPTH, COLOUR, INFO, POINTS = "depth", "colour", "info", "points"
 
@@ -58,28 +58,6 @@ class StageTimes:
         return {k: round(1000.0 * v / max(self.counts[k], 1), 2) for k, v in sorted(self.seconds.items())}
 
 
-class _Camera:
-    """One Kinect: camera_info, the depth/colour synchroniser and its segmenter."""
-
-    def __init__(self, cfg: CameraConfig, detection: dict | None, queue_size: int, max_interval_ns: int):
-        self.cfg = cfg
-        self.detection = detection
-        self.intrinsics: Intrinsics | None = None
-        self.segmenter: PersonSegmenter | None = None
-        self.colour_mode = cfg.segmentation == "colour"
-        self.sync = ApproximateTimeSynchronizer(2, queue_size, max_interval_ns=max_interval_ns) if self.colour_mode else None
-
-    def set_info(self, intr: Intrinsics) -> None:
-        if self.intrinsics != intr:
-            self.intrinsics = intr
-            self.segmenter = PersonSegmenter(self.detection, intr, self.cfg.segmentation,
-                                             T_world_cam=self.cfg.T_world_cam, camera=self.cfg.name)
-
-
-_END = object()  # the end-of-input marker the synchronisers are flushed with
-_END_NS = 2 ** 62
-
-
 class DetectionPipeline:
     """Events in, fused person clouds out (``on_set`` is called for each fused set)."""
 
@@ -87,10 +65,12 @@ class DetectionPipeline:
                  fusion: FusionConfig = FusionConfig(), use: Iterable[str] | None = None,
                  keep_segmentation: bool = False, singles: bool = False):
         use = set(c.name for c in cameras) if use is None else set(use)
-        self.cameras = {c.name: _Camera(c, detection, 5, int(0.5e9 / fps)) for c in cameras if c.name in use}
+        self.cameras = {c.name: CameraStage(c, detection, queue_size=5, max_interval_ns=int(0.5e9 / fps))
+                        for c in cameras if c.name in use}
         if not self.cameras:
             raise ValueError(f"no cameras selected from {[c.name for c in cameras]}")
-        self.fusion = CloudFusion({n: c.cfg.T_world_cam for n, c in self.cameras.items()}, fusion)
+        self.fusion = CloudFusion({n: c.camera.T_world_cam for n, c in self.cameras.items()}, fusion)
+        self.set_fusion = SetFusion(self.fusion, list(self.cameras))
         period = int(1e9 / fps)
         self.assembler = SetAssembler(list(self.cameras), slop_ns=period // 2, timeout_ns=period)
         self.keep_segmentation = keep_segmentation
@@ -99,35 +79,29 @@ class DetectionPipeline:
         self.dropped = defaultdict(int)
 
     def feed(self, ev: Event) -> list[FusedSet]:
-        cam = self.cameras.get(ev.camera)
-        if cam is None:
+        """One event in receive order; returns the fused sets it completes.
+
+        Raises:
+            DetectionError: a camera_info the segmenter rejects, a frame that cannot be a Kinect's.
+        """
+        stage = self.cameras.get(ev.camera)
+        if stage is None:
             return []
         if ev.stream == INFO:
-            cam.set_info(ev.payload)
+            stage.set_info(ev.payload)
             return []
-        if cam.segmenter is None:
+        if not stage.ready:
             self.dropped["no_camera_info"] += 1
             return []
-        pairs: list[tuple[int, np.ndarray, np.ndarray | None]] = []
-        if cam.colour_mode:
-            if ev.stream == DEPTH:
-                sets = cam.sync.add(0, ev.stamp_ns, (ev.stamp_ns, ev.payload))
-            elif ev.stream == COLOUR:
-                sets = cam.sync.add(1, ev.stamp_ns, ev.payload)
-            else:
-                return []
-            pairs = [(d[0], d[1], c) for d, c in sets]
-        elif ev.stream == DEPTH:
-            pairs = [(ev.stamp_ns, ev.payload, None)]
-        return self._segment_pairs(ev.camera, cam, pairs)
+        return self._segment_frames(ev.camera, stage.add(ev.stream, ev.stamp_ns, ev.payload))
 
-    def _segment_pairs(self, name: str, cam: _Camera, pairs) -> list[FusedSet]:
+    def _segment_frames(self, name: str, frames: list[SyncedFrame]) -> list[FusedSet]:
         out: list[FusedSet] = []
-        for stamp, depth, colour in pairs:
+        for f in frames:
             t0 = time.perf_counter()
-            seg = cam.segmenter.segment(depth, colour)
+            seg = f.segment()
             self.times.add("segment", time.perf_counter() - t0)
-            for s in self.assembler.add(name, stamp, seg):
+            for s in self.assembler.add(name, f.stamp_ns, seg):
                 out.append(self._fuse(s))
         return out
 
@@ -136,20 +110,14 @@ class DetectionPipeline:
         holding for a next frame that will not come (as if one came on every stream after all
         others), then the cross-camera sets still open are fused."""
         out: list[FusedSet] = []
-        for name, cam in self.cameras.items():
-            if cam.sync is None or cam.segmenter is None:
-                continue
-            sets = cam.sync.add(0, _END_NS, _END) + cam.sync.add(1, _END_NS, _END)
-            pairs = [(d[0], d[1], c) for d, c in sets if d is not _END and c is not _END]
-            out.extend(self._segment_pairs(name, cam, pairs))
+        for name, stage in self.cameras.items():
+            out.extend(self._segment_frames(name, stage.flush()))
         return out + [self._fuse(s) for s in self.assembler.flush()]
 
     def _fuse(self, s) -> FusedSet:
-        got = s.messages()
-        msgs = {k: got[k] for k in self.cameras if k in got}  # the camera table's order, whatever arrived first
-        t0 = time.perf_counter()
-        fused = self.fusion.fuse({k: m.points_cam for k, m in msgs.items()})
-        self.times.add("fuse", time.perf_counter() - t0)
+        msgs = self.set_fusion.members(s)
+        fused, dt = self.set_fusion.fuse({k: m.points_cam for k, m in msgs.items()})
+        self.times.add("fuse", dt)
         singles = {k: self.fusion.fuse({k: m.points_cam}).points for k, m in msgs.items()} if self.singles else {}
         return FusedSet(s.stamp_ns, fused.points, tuple(sorted(msgs)), msgs if self.keep_segmentation else {},
                         singles, {k: st for k, (st, _) in s.members.items()})

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Sequence
+
 import numpy as np
 
 
@@ -38,6 +40,26 @@ def matrix_to_quat(R: np.ndarray) -> np.ndarray:
     q = np.array(q)
     q /= np.linalg.norm(q)
     return q if q[3] >= 0 else -q
+
+
+def axis_quaternion(axis: Sequence[float]) -> tuple[float, float, float, float]:
+    """Quaternion (x, y, z, w) of the shortest rotation taking +Z onto ``axis`` (any length > 0;
+    a zero or non-finite axis gives the identity)."""
+    a = np.asarray(axis, dtype=np.float64).reshape(3)
+    n = float(np.linalg.norm(a))
+    if not np.isfinite(n) or n < 1e-12:
+        return (0.0, 0.0, 0.0, 1.0)
+    ax, ay, az = a / n
+    if az < -1.0 + 1e-12:  # opposite to +Z: half a turn about X
+        return (1.0, 0.0, 0.0, 0.0)
+    q = np.array([-ay, ax, 0.0, 1.0 + az])  # (z x a, 1 + z.a), normalised
+    q /= np.linalg.norm(q)
+    return tuple(float(x) for x in q)  # type: ignore[return-value]
+
+
+def matrix_quaternion(rotation: np.ndarray) -> tuple[float, float, float, float]:
+    """Quaternion (x, y, z, w) of a 3x3 rotation matrix."""
+    return tuple(float(x) for x in matrix_to_quat(np.asarray(rotation, dtype=np.float64)))  # type: ignore[return-value]
 
 
 def homogeneous(R: np.ndarray, t) -> np.ndarray:

@@ -9,8 +9,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from fivesix_tracking.camera import Intrinsics
-from fivesix_tracking.detection.colour import (SeedGate, clean, close, colour_seeds, coloured_row_span, hsv_masks,
-                                               keep_components)
+from fivesix_tracking.detection.colour import SeedGate, clean, colour_seeds, coloured_row_span, hsv_masks
+from fivesix_tracking.detection.masks import close, keep_components
 from fivesix_tracking.detection.config import ColourConfig, DetectionError, HSVRange
 from fivesix_tracking.detection.points import _rays
 
@@ -192,7 +192,8 @@ def test_hsv_kernel_matches_opencv_on_every_colour():
 @settings(max_examples=60, deadline=None)
 @given(st.integers(0, 2 ** 32 - 1))
 def test_row_max_min_and_paint_kept(seed):
-    from fivesix_tracking.detection.colour import _NO_DEPTH_MIN, _paint_kept, _row_max_min
+    from fivesix_tracking.detection.colour import _NO_DEPTH_MIN, _row_max_min
+    from fivesix_tracking.detection.masks import _paint_kept
 
     r = np.random.default_rng(seed)
     row = r.choice([0, 0, 700, 900, 3000], size=int(r.integers(3, 40))).astype(np.int32)
@@ -262,7 +263,7 @@ def test_component_centroids_match_the_reference(seed, ox, oy):
 def test_known_boxes_give_the_same_masks(seed):
     """A box holding all of a mask's pixels (not its bounding box) changes nothing in the ROI
     operations, the windowed opening, or the bounding box looked for in it."""
-    from fivesix_tracking.detection.colour import bounding_rect, dilate, erode, grown_box, open_, union_box
+    from fivesix_tracking.detection.masks import bounding_rect, dilate, erode, grown_box, open_, union_box
 
     r = np.random.default_rng(seed)
     H, W = 30, 40

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from fivesix_tracking.detection import DetectionConfig, PersonSegmenter
-from fivesix_tracking.detection.scoring import mask_scores, score_frame, true_surface_points
+from fivesix_tracking.detection_scoring import mask_scores, score_frame, true_surface_points
 from fivesix_tracking.fusion import CloudFusion
 from fivesix_tracking.synth import labels as L
 from fivesix_tracking.synth.dataset import sequence

@@ -33,7 +33,7 @@ from std_msgs.msg import String
 from visualization_msgs.msg import Marker, MarkerArray
 
 from fivesix_tracking.joints import JOINT_INDEX, JOINT_NAMES, TRACKED_JOINTS
-from fivesix_tracking.nodes import msgs
+from fivesix_tracking.nodes import markers, msgs
 from fivesix_tracking.nodes.qos import sensor_qos
 from fivesix_tracking.nodes.runtime import FASTDDS_PROFILE, FASTDDS_PROFILE_ENV, shipped_file
 from fivesix_tracking.tracker import build_tracker, make_config
@@ -262,7 +262,7 @@ def check_markers(ma: MarkerArray, joints: np.ndarray, status: dict, bare: float
             continue
         assert m.type == Marker.CYLINDER and m.action == Marker.ADD and m.header.frame_id == "workcell"
         assert m.scale.x == m.scale.y == pytest.approx(2 * radius, abs=1e-3)
-        a, b, r = msgs.marker_cylinder(m)  # z along the bone, pose at the midpoint
+        a, b, r = markers.marker_cylinder(m)  # z along the bone, pose at the midpoint
         bone = joints[c] - joints[p]
         hand = 0.0 if name.endswith("upper_arm") else HAND
         np.testing.assert_allclose(a, joints[p], atol=1e-6)

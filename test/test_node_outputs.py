@@ -19,13 +19,14 @@ from rclpy.serialization import deserialize_message, serialize_message
 from shape_msgs.msg import SolidPrimitive
 from visualization_msgs.msg import Marker
 
+from fivesix_tracking import collision_scene
 from fivesix_tracking.config import load_cameras
 from fivesix_tracking.detection.config import DetectionConfig
 from fivesix_tracking.joints import JOINT_NAMES, N_JOINTS
-from fivesix_tracking.nodes import fusion_node, msgs, segmenter_node, tracker_node
+from fivesix_tracking.nodes import fusion_node, markers, msgs, runtime, segmenter_node, tracker_node
 from fivesix_tracking.nodes.msgs import MessageError
 from fivesix_tracking.nodes.runtime import ParameterError
-from fivesix_tracking.transforms import quat_to_matrix
+from fivesix_tracking.transforms import axis_quaternion, quat_to_matrix
 from fivesix_tracking.tracker import build_tracker, envelope, make_config
 from fivesix_tracking.tracker.body_config import body_config_from_dict
 
@@ -50,7 +51,7 @@ def body():
 # ------------------------------------------------------------------------------ markers
 @pytest.mark.parametrize("axis", [(0, 0, 1), (0, 0, -1), (1, 0, 0), (0.3, -0.5, 0.2), (-1e-3, 0, -1)])
 def test_axis_quaternion_takes_z_onto_the_axis(axis):
-    q = msgs.axis_quaternion(axis)
+    q = axis_quaternion(axis)
     assert abs(np.linalg.norm(q) - 1) < 1e-12
     a = np.asarray(axis, float)
     np.testing.assert_allclose(quat_to_matrix(q)[:, 2], a / np.linalg.norm(a), atol=1e-9)
@@ -58,7 +59,7 @@ def test_axis_quaternion_takes_z_onto_the_axis(axis):
 
 def test_cylinder_marker_follows_design():
     a, b = np.array([0.1, -0.2, 1.3]), np.array([0.3, -0.1, 1.1])
-    m = wire(msgs.cylinder_marker(a, b, 0.05, marker_id=4, ns="arm_cylinders", stamp_ns=STAMP, frame_id="workcell"))
+    m = wire(markers.cylinder_marker(a, b, 0.05, marker_id=4, ns="arm_cylinders", stamp_ns=STAMP, frame_id="workcell"))
     assert (m.type, m.action, m.id, m.ns, m.header.frame_id) == (Marker.CYLINDER, Marker.ADD, 4, "arm_cylinders",
                                                                 "workcell")
     assert msgs.header_ns(m) == STAMP
@@ -67,25 +68,25 @@ def test_cylinder_marker_follows_design():
     np.testing.assert_allclose([m.pose.position.x, m.pose.position.y, m.pose.position.z], (a + b) / 2)  # midpoint
     o = m.pose.orientation
     np.testing.assert_allclose(quat_to_matrix([o.x, o.y, o.z, o.w])[:, 2], (b - a) / np.linalg.norm(b - a), atol=1e-9)
-    ga, gb, r = msgs.marker_cylinder(m)
+    ga, gb, r = markers.marker_cylinder(m)
     np.testing.assert_allclose(ga, a, atol=1e-9)
     np.testing.assert_allclose(gb, b, atol=1e-9)
     assert r == pytest.approx(0.05)
     # a missing cap, zero length: a DELETE of the same id
     for bad in ((a, np.full(3, np.nan)), (a, a)):
-        d = msgs.cylinder_marker(*bad, 0.05, marker_id=4, ns="arm_cylinders", stamp_ns=STAMP, frame_id="workcell")
+        d = markers.cylinder_marker(*bad, 0.05, marker_id=4, ns="arm_cylinders", stamp_ns=STAMP, frame_id="workcell")
         assert (d.action, d.id, d.ns) == (Marker.DELETE, 4, "arm_cylinders")
     with pytest.raises(MessageError, match="not an added CYLINDER"):
-        msgs.marker_cylinder(msgs.delete_marker(1, "x", STAMP, "workcell"))
+        markers.marker_cylinder(markers.delete_marker(1, "x", STAMP, "workcell"))
 
 
 def test_sphere_and_box_markers():
-    s = msgs.sphere_marker([1, 2, 3], 0.04, marker_id=2, ns="joints", stamp_ns=STAMP, frame_id="workcell")
+    s = markers.sphere_marker([1, 2, 3], 0.04, marker_id=2, ns="joints", stamp_ns=STAMP, frame_id="workcell")
     assert s.type == Marker.SPHERE and s.scale.x == s.scale.y == s.scale.z == pytest.approx(0.08)
-    assert msgs.sphere_marker([np.nan] * 3, 0.04, marker_id=2, ns="joints", stamp_ns=STAMP,
+    assert markers.sphere_marker([np.nan] * 3, 0.04, marker_id=2, ns="joints", stamp_ns=STAMP,
                               frame_id="workcell").action == Marker.DELETE
     axes = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # rows: the box's x, y, z
-    b = msgs.box_marker([0, 0, 1], axes, [0.1, 0.2, 0.3], marker_id=0, ns="body", stamp_ns=STAMP, frame_id="workcell")
+    b = markers.box_marker([0, 0, 1], axes, [0.1, 0.2, 0.3], marker_id=0, ns="body", stamp_ns=STAMP, frame_id="workcell")
     o = b.pose.orientation
     np.testing.assert_allclose(quat_to_matrix([o.x, o.y, o.z, o.w]), axes.T, atol=1e-9)
     assert (b.type, b.scale.x, b.scale.y, b.scale.z) == (Marker.CUBE, pytest.approx(0.2), pytest.approx(0.4),
@@ -124,7 +125,7 @@ def test_result_markers_show_the_envelope_with_stable_ids_and_deletes():
     env = envelope.envelopes(rr, lat, 0.3, envelope.EnvelopeConfig())
     assert env.fallback and {c.name for c in env.current} == {"right_upper_arm", "right_forearm_reach",
                                                               "left_arm_reach"}
-    ma = tracker_node.result_markers(env.current, rr.joints, present, r.shapes.torso, r.shapes.head, True, STAMP,
+    ma = markers.result_markers(env.current, rr.joints, present, r.shapes.torso, r.shapes.head, True, STAMP,
                                      "workcell", joint_radius=0.04)
     by = {(m.ns, m.id): m for m in ma.markers}
     assert len(by) == len(ma.markers) and set(by) == ALL_IDS
@@ -134,7 +135,7 @@ def test_result_markers_show_the_envelope_with_stable_ids_and_deletes():
     assert all(m.action == Marker.DELETE for k, m in by.items() if k not in added)
     # the right upper arm: the capsule shoulder -> elbow, bare 5 cm + 4 cm + 1.6 m/s x 0.1 s, and its end spheres
     radius = 0.05 + 0.04 + 1.6 * lat
-    a, b, rad = msgs.marker_cylinder(by[("arm_cylinders", 4)])
+    a, b, rad = markers.marker_cylinder(by[("arm_cylinders", 4)])
     np.testing.assert_allclose(a, rr.joints[3], atol=1e-9)
     np.testing.assert_allclose(b, rr.joints[4], atol=1e-9)
     assert rad == pytest.approx(radius) and rad > 0.05
@@ -159,12 +160,12 @@ def test_result_markers_show_the_envelope_with_stable_ids_and_deletes():
     # the prediction (the seed's fallback): the same capsules grown by 1.6 m/s x 0.3 s, own namespaces,
     # the torso and head grown by the margin
     margin = tracker_node.prediction_margin(1.6, env.horizon_s, lat)
-    pm = tracker_node.result_markers(env.predicted, rr.joints, present, r.shapes.torso, r.shapes.head, True, STAMP,
+    pm = markers.result_markers(env.predicted, rr.joints, present, r.shapes.torso, r.shapes.head, True, STAMP,
                                      "workcell", joint_radius=0.04, body_margin=margin, suffix="_predicted",
-                                     rgba=msgs.RGBA_PREDICTED)
+                                     rgba=markers.RGBA_PREDICTED)
     grown = {(m.ns, m.id): m for m in pm.markers}
     assert set(grown) == {(ns + "_predicted", i) for ns, i in ALL_IDS}
-    ga, gb, gr = msgs.marker_cylinder(grown[("arm_cylinders_predicted", 4)])
+    ga, gb, gr = markers.marker_cylinder(grown[("arm_cylinders_predicted", 4)])
     np.testing.assert_allclose(ga, a, atol=1e-9)
     np.testing.assert_allclose(gb, b, atol=1e-9)
     assert gr == pytest.approx(radius + 1.6 * 0.3)
@@ -172,11 +173,11 @@ def test_result_markers_show_the_envelope_with_stable_ids_and_deletes():
     assert grown[("body_predicted", 0)].scale.x == pytest.approx(by[("body", 0)].scale.x + 2 * margin)
     assert grown[("joints_predicted", 0)].scale.x == pytest.approx(2 * 0.04)
     # nobody: everything deleted, the same (ns, id)s
-    gone = tracker_node.result_markers(env.current, rr.joints, present, None, None, False, STAMP, "workcell",
+    gone = markers.result_markers(env.current, rr.joints, present, None, None, False, STAMP, "workcell",
                                        joint_radius=0.04)
     assert all(m.action == Marker.DELETE for m in gone.markers) and {(m.ns, m.id) for m in gone.markers} == ALL_IDS
     with pytest.raises(KeyError, match="right_hand"):
-        tracker_node.result_markers((envelope.Capsule("right_hand", a, b, 0.1),), rr.joints, present, None, None,
+        markers.result_markers((envelope.Capsule("right_hand", a, b, 0.1),), rr.joints, present, None, None,
                                     True, STAMP, "workcell", joint_radius=0.04)
 
 
@@ -185,12 +186,12 @@ def test_result_markers_whole_arms_drop_and_prediction():
     present = np.ones(N_JOINTS, dtype=bool)
     rr = with_joints(r, present)
     env = envelope.envelopes(rr, 0.0, 0.3, envelope.EnvelopeConfig())
-    by = {(m.ns, m.id): m for m in tracker_node.result_markers(
+    by = {(m.ns, m.id): m for m in markers.result_markers(
         env.current, rr.joints, present, r.shapes.torso, r.shapes.head, True, STAMP, "workcell",
         joint_radius=0.04).markers}
     assert all(by[("arm_cylinders", i)].action == Marker.ADD for i in (4, 5, 7, 8))
     assert all(by[("arm_reach", i)].action == Marker.DELETE for i in (4, 5, 7, 8))
-    a, b, rad = msgs.marker_cylinder(by[("arm_cylinders", 5)])  # the right forearm goes on past the wrist: the hand
+    a, b, rad = markers.marker_cylinder(by[("arm_cylinders", 5)])  # the right forearm goes on past the wrist: the hand
     np.testing.assert_allclose(a, rr.joints[4], atol=1e-9)
     forearm = rr.joints[5] - rr.joints[4]
     np.testing.assert_allclose(b, rr.joints[5] + 0.12 * forearm / np.linalg.norm(forearm), atol=1e-9)
@@ -201,7 +202,7 @@ def test_result_markers_whole_arms_drop_and_prediction():
     present[[7, 8]] = False
     rr = with_joints(r, present)
     env = envelope.envelopes(rr, 0.0, 0.3, envelope.EnvelopeConfig(missing="drop"))
-    ma = tracker_node.result_markers(env.current, rr.joints, present, r.shapes.torso, r.shapes.head, True, STAMP,
+    ma = markers.result_markers(env.current, rr.joints, present, r.shapes.torso, r.shapes.head, True, STAMP,
                                      "workcell", joint_radius=0.04)
     assert not [m for m in ma.markers if m.ns in ("arm_reach", "arm_cylinder_ends") and m.action == Marker.ADD
                 and m.id >= 14]
@@ -212,10 +213,10 @@ def test_result_markers_whole_arms_drop_and_prediction():
                      predicted_sigma=np.zeros(N_JOINTS), horizon_s=0.5)
     env = envelope.envelopes(rp, 0.0, 0.3, envelope.EnvelopeConfig())
     assert not env.fallback and env.horizon_s == 0.5
-    pm = tracker_node.result_markers(env.predicted, rp.predicted, rp.present, r.shapes.torso, r.shapes.head, True,
+    pm = markers.result_markers(env.predicted, rp.predicted, rp.present, r.shapes.torso, r.shapes.head, True,
                                      STAMP, "workcell", joint_radius=0.04, suffix="_predicted")
     byp = {(m.ns, m.id): m for m in pm.markers}
-    pa, pb, _ = msgs.marker_cylinder(byp[("arm_cylinders_predicted", 7)])
+    pa, pb, _ = markers.marker_cylinder(byp[("arm_cylinders_predicted", 7)])
     np.testing.assert_allclose(pa, rp.joints[6] + shift, atol=1e-9)
     np.testing.assert_allclose(pb, rp.joints[7] + shift, atol=1e-9)
     np.testing.assert_allclose(sphere_of(byp[("joints_predicted", 8)])[0], rp.joints[8] + shift, atol=1e-9)
@@ -224,7 +225,7 @@ def test_result_markers_whole_arms_drop_and_prediction():
 def test_inflate_cylinder_holds_everything_within_the_margin():
     rng = np.random.default_rng(3)
     a, b, r, margin = np.array([0.0, 0, 1]), np.array([0.2, 0.1, 1.2]), 0.05, 0.3
-    ia, ib, ir = tracker_node.inflate_cylinder(a, b, r, margin)
+    ia, ib, ir = envelope.inflate_cylinder(a, b, r, margin)
     from fivesix_tracking.tracker.shapes import Cylinder
 
     inner, outer = Cylinder("x", a, b, r), Cylinder("x", ia, ib, ir)
@@ -237,7 +238,7 @@ def test_inflate_cylinder_holds_everything_within_the_margin():
     assert outer.contains(pts[dist <= margin * 0.999]).all() and (dist <= margin).sum() > 100
     assert inner.contains(pts).sum() < outer.contains(pts).sum()
     assert ir == pytest.approx(r + margin) and np.linalg.norm(ib - ia) == pytest.approx(length + 2 * margin)
-    assert tracker_node.inflate_cylinder is envelope.inflate_cylinder  # one implementation, in tracker/envelope.py
+    assert envelope.inflate_cylinder is envelope.inflate_cylinder  # one implementation, in tracker/envelope.py
     assert tracker_node.prediction_margin is envelope.prediction_margin
     assert tracker_node.prediction_margin(1.6, 0.3, 0.1) == pytest.approx(0.64)
     assert tracker_node.prediction_margin(1.6, 0.3, -0.5) == pytest.approx(0.48)  # a negative latency is 0
@@ -245,13 +246,13 @@ def test_inflate_cylinder_holds_everything_within_the_margin():
 
 # ------------------------------------------------------------------------------ collision objects
 def test_collision_scene_add_move_remove():
-    scene = tracker_node.CollisionScene("p_")
-    cyl = tracker_node.cylinder_shape("right_forearm", np.zeros(3), np.array([0, 0, 0.27]), 0.05)
-    box = tracker_node.box_shape("torso", np.zeros(3), np.eye(3), np.array([0.1, 0.2, 0.3]))
+    scene = collision_scene.CollisionScene("p_")
+    cyl = collision_scene.cylinder_shape("right_forearm", np.zeros(3), np.array([0, 0, 0.27]), 0.05)
+    box = collision_scene.box_shape("torso", np.zeros(3), np.eye(3), np.array([0.1, 0.2, 0.3]))
     assert cyl.dimensions == (0.27, 0.05) and box.dimensions == (0.2, 0.4, 0.6)  # [height, radius], [x, y, z]
     assert [(op, oid) for op, oid, _ in scene.update([cyl, box])] == [("add", "p_right_forearm"), ("add", "p_torso")]
     assert [op for op, _, _ in scene.update([cyl, box])] == ["move", "move"]
-    longer = tracker_node.cylinder_shape("right_forearm", np.zeros(3), np.array([0, 0, 0.3]), 0.05)
+    longer = collision_scene.cylinder_shape("right_forearm", np.zeros(3), np.array([0, 0, 0.3]), 0.05)
     assert [(op, oid) for op, oid, _ in scene.update([box, longer])] == [("move", "p_torso"), ("add", "p_right_forearm")]
     assert [(op, oid) for op, oid, _ in scene.update([box])] == [("move", "p_torso"), ("remove", "p_right_forearm")]
     assert [(op, oid) for op, oid, _ in scene.clear()] == [("remove", "p_torso")] and not scene.objects
@@ -294,7 +295,7 @@ def test_collision_object_with_and_without_moveit(monkeypatch):
         with pytest.raises(MessageError, match="moveit_msgs is not installed"):
             msgs.collision_object("x", "add", STAMP, "workcell", shape="box", dimensions=[1, 1, 1])
     install_fake_moveit(monkeypatch)
-    s = tracker_node.cylinder_shape("head", np.array([0, 0, 1.4]), np.array([0, 0, 1.7]), 0.11)
+    s = collision_scene.cylinder_shape("head", np.array([0, 0, 1.4]), np.array([0, 0, 1.7]), 0.11)
     add = msgs.collision_object("p_head", "add", STAMP, "workcell", shape=s.kind, dimensions=s.dimensions,
                                 position=s.position, orientation=s.orientation)
     assert add.operation == FakeCollisionObject.ADD and add.id == "p_head" and add.header.frame_id == "workcell"
@@ -312,7 +313,7 @@ def test_collision_objects_are_the_current_envelope(fake_moveit):
     present[8] = False  # the left wrist missing
     rr = with_joints(r, present)
     env = envelope.envelopes(rr, 0.05, 0.3, envelope.EnvelopeConfig())
-    shapes = tracker_node.collision_shapes(env.current, r.shapes.torso, r.shapes.head)
+    shapes = collision_scene.collision_shapes(env.current, r.shapes.torso, r.shapes.head)
     assert [s.name for s in shapes] == ["right_upper_arm", "right_forearm", "left_upper_arm", "left_forearm_reach",
                                         "torso", "head"]
     radius = 0.05 + 0.04 + 1.6 * 0.05
@@ -327,7 +328,7 @@ def test_collision_objects_are_the_current_envelope(fake_moveit):
     assert shapes[3].dimensions == (pytest.approx(2 * (0.42 + radius), abs=1e-6), pytest.approx(0.42 + radius, abs=1e-6))
     assert shapes[4].kind == "box" and shapes[5].dimensions[1] == pytest.approx(r.shapes.head.radius)
     # ... through the scene to moveit_msgs: the cylinders' [height, radius]
-    scene = tracker_node.CollisionScene("p_")
+    scene = collision_scene.CollisionScene("p_")
     ops = scene.update(shapes)
     assert [op for op, _, _ in ops] == ["add"] * 6
     op, oid, s = ops[0]
@@ -337,7 +338,7 @@ def test_collision_objects_are_the_current_envelope(fake_moveit):
     assert list(obj.primitives[0].dimensions) == pytest.approx([env.current[0].length + 2 * radius, radius])
     # the wrist back: the reach sphere's object removed, the forearm's added
     env2 = envelope.envelopes(with_joints(r, np.ones(N_JOINTS, dtype=bool)), 0.05, 0.3, envelope.EnvelopeConfig())
-    ops = scene.update(tracker_node.collision_shapes(env2.current, r.shapes.torso, r.shapes.head))
+    ops = scene.update(collision_scene.collision_shapes(env2.current, r.shapes.torso, r.shapes.head))
     assert ("add", "p_left_forearm") in [(op, oid) for op, oid, _ in ops]
     assert ("remove", "p_left_forearm_reach") in [(op, oid) for op, oid, _ in ops]
     assert [op for op, oid, _ in ops if oid == "p_right_upper_arm"] == ["move"]  # same latency: same size
@@ -400,11 +401,11 @@ class FakeNode:
 def test_reject_unknown_parameters():
     shared = ["workcell_frame", "cameras", "kinect2_1.translation", "kinect2_1.rotation", "segmenter.use_points",
               "use_sim_time", "qos_overrides./x.reliability"]
-    segmenter_node.reject_unknown_parameters(FakeNode(shared + ["slop"], ["slop"]))
+    runtime.reject_unknown_parameters(FakeNode(shared + ["slop"], ["slop"]))
     with pytest.raises(ParameterError, match=r"parameter 'slp' is not a parameter of fusion; did you mean 'slop'\?"):
-        segmenter_node.reject_unknown_parameters(FakeNode(shared + ["slp"], ["slop"]))
+        runtime.reject_unknown_parameters(FakeNode(shared + ["slp"], ["slop"]))
     with pytest.raises(ParameterError, match="parameter 'segmenter.use_points' is not a parameter"):
-        segmenter_node.reject_unknown_parameters(FakeNode(shared, []), own_prefixes=("segmenter.",))
+        runtime.reject_unknown_parameters(FakeNode(shared, []), own_prefixes=("segmenter.",))
 
 
 def test_tracker_parameter_errors_name_the_key(tmp_path):

@@ -20,7 +20,7 @@ import yaml
 
 from fivesix_tracking.bag.writer import CameraTopics
 from fivesix_tracking.config import load_cameras
-from fivesix_tracking.nodes import msgs
+from fivesix_tracking.nodes import markers
 from fivesix_tracking.nodes.qos import is_sensor_topic
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning:lark.*")
@@ -102,4 +102,4 @@ def test_shows_the_graph_outputs_and_one_raw_camera_cloud_off(config):
     assert raw == ["/kinect2_1/sd/points"] and by_topic[raw[0]]["Enabled"] is False
     # RViz's MarkerArray display has no alpha of its own: the predicted envelope is see-through
     # because the tracker colours it so
-    assert msgs.RGBA_PREDICTED[3] < msgs.RGBA_CURRENT[3] < 1.0
+    assert markers.RGBA_PREDICTED[3] < markers.RGBA_CURRENT[3] < 1.0

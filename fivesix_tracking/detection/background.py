@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 from numba import njit
 
-from .colour import close, erode, keep_components, open_
+from .masks import close, erode, keep_components, open_
 from .config import BackgroundConfig, DetectionError
 from .region_growing import check_depth, grow_region
 

@@ -32,8 +32,9 @@ import cv2
 import numpy as np
 from numba import njit
 
-from .colour import ColourSeeds, bounding_rect, close, dilate, erode, grown_box
+from .colour import ColourSeeds
 from .config import DetectionError, GrowingConfig
+from .masks import bounding_rect, close, dilate, erode, grown_box
 
 
 def neighbour_offsets(neighbourhood: int = 8, adjacency: int = 1) -> np.ndarray:

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .colour import bounding_rect, close, grown_box
+from .masks import bounding_rect, close, grown_box
 from .config import DetectionError, RobotConfig
 from .region_growing import GrowResult, Zone, check_depth, grow_region
 

@@ -27,8 +27,9 @@ import numpy as np
 
 from ..camera import Intrinsics
 from .background import BackgroundModel
-from .colour import SeedGate, check_colour, colour_seeds, dilate
+from .colour import SeedGate, check_colour, colour_seeds
 from .config import MODES, DetectionConfig, DetectionError
+from .masks import dilate
 from .points import _rays, check_intrinsics, filter_points, floor_limit_mm, mask_to_points, organised_to_points
 from .region_growing import Zone, check_depth, grow_from_colour, table_exclusion
 from .robot import segment_robot

@@ -73,11 +73,13 @@ from std_msgs.msg import String
 
 from ..fusion import CloudFusion, FusionConfig, FusionError
 from ..set_assembler import SetAssembler
+from ..set_fusion import SetFusion
+from ..stamp_restart import StampRestart
 from . import msgs
 from .qos import RELIABLE_QOS
 from ..warm_up import warm_up_fusion
-from .runtime import FivesixNode, Param, ParameterError, drop_bad_messages, run_node, warm_up_kernels
-from .segmenter_node import RESTART_NS, reject_unknown_parameters
+from .runtime import (FivesixNode, Param, ParameterError, drop_bad_messages, reject_unknown_parameters, run_node,
+                      warm_up_kernels)
 from .workers import LatestWorker, RateWindow
 
 NODE_NAME = "fusion"
@@ -143,6 +145,8 @@ class FusionNode(FivesixNode):
             key, _, what = str(exc).partition(": ")
             raise ParameterError(f"parameter '{key.removeprefix('fusion.')}': {what}" if what else str(exc)) from None
         self.order = [c.name for c in self.cameras]
+        self.set_fusion = SetFusion(self.fusion, self.order)
+        self.restart = StampRestart()
         self.by_name = {c.name: c for c in self.cameras}
         warm_up_kernels(self, lambda: warm_up_fusion(self.fusion))
         self.slop_ns = int(p.slop * NS_PER_S)
@@ -212,9 +216,9 @@ class FusionNode(FivesixNode):
             self.first_cloud_at = now
         self.last_seen[camera] = now
         self.rates[camera].add(now)
-        if self.last_members_ns is not None and stamp < self.last_members_ns - RESTART_NS:
-            self.get_logger().info(f"{topic}: stamps went back {(self.last_members_ns - stamp) / 1e9:.1f} s "
-                                   "(the input restarted): sets reset")
+        back = self.restart.went_back(self.last_members_ns, stamp)
+        if back:
+            self.get_logger().info(f"{topic}: {StampRestart.text(back)}: sets reset")
             self.last_members_ns = None
             self.assembler = None
             self._rebuild()
@@ -233,8 +237,7 @@ class FusionNode(FivesixNode):
 
     def _publish_set(self, s: Any) -> None:
         """Hand an emitted set to the fusion worker (sets go out in stamp order, once)."""
-        got = s.messages()
-        members = {k: got[k] for k in self.order if k in got}  # the table's order: the offline pipeline's
+        members = self.set_fusion.members(s)  # the table's order: the offline pipeline's
         newest = max(st for st, _ in s.members.values())
         if self.last_members_ns is not None and newest <= self.last_members_ns:
             self.dropped_late += 1
@@ -245,9 +248,8 @@ class FusionNode(FivesixNode):
     def _fuse(self, job: tuple[int, dict[str, np.ndarray], list[str]]) -> None:
         """The core call and the outputs (worker thread)."""
         stamp, members, stale = job
-        t0 = time.perf_counter()
-        fused = self.fusion.fuse(members)
-        self.fuse_ms.append(1000.0 * (time.perf_counter() - t0))
+        fused, seconds = self.set_fusion.fuse(members)
+        self.fuse_ms.append(1000.0 * seconds)
         self.pub.publish(msgs.xyz_to_cloud(fused.points, stamp, self.p.workcell_frame, OUT_TOPIC))
         self.sets.add()
         cams = [c for c in self.order if c in members]

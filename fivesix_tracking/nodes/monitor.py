@@ -33,7 +33,7 @@ from std_msgs.msg import String
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ..live_score import LiveScore
-from . import msgs
+from . import markers, msgs
 from .qos import reliable_qos
 
 NODE_NAME = "fivesix_demo_monitor"
@@ -126,7 +126,7 @@ class DemoMonitor(Node):
         cyl = []
         for m in by_stamp[stamp].markers if stamp in by_stamp else []:
             if m.ns == ARM_NS and m.type == Marker.CYLINDER and m.action == Marker.ADD:
-                a, b, r = msgs.marker_cylinder(m)
+                a, b, r = markers.marker_cylinder(m)
                 cyl.append((a, b, r))
         return {
             "stamp_ns": stamp,

@@ -25,6 +25,7 @@ their own threads in :meth:`FivesixNode.stop`.
 from __future__ import annotations
 
 import ctypes
+import difflib
 import os
 import signal
 import sys
@@ -219,6 +220,42 @@ def declare_params(node: Node, params: Iterable[Param]) -> SimpleNamespace:
             )
         values[p.name] = value
     return SimpleNamespace(**values)
+
+
+#: Parameters rclpy declares itself or that the ``/**`` block gives every node.
+BUILTIN_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})
+SHARED_PARAMETERS = frozenset({"workcell_frame", "cameras"})
+#: Prefixes of parameters the ``/**`` block holds for other nodes (``segmenter.*``), and ROS's own.
+SHARED_PREFIXES = ("segmenter.", "qos_overrides.")
+CAMERA_KEYS = frozenset({"base_name", "translation", "rotation", "near", "segmentation"})
+
+
+def reject_unknown_parameters(node: Any, own_prefixes: Iterable[str] = ()) -> None:
+    """Fail on a parameter override the node does not know (a typo in the params file would
+    otherwise be ignored silently and the default used).
+
+    Allowed besides the declared parameters: rclpy's own, the camera table and
+    ``workcell_frame`` (every node gets the ``/**`` block), and parameters under
+    :data:`SHARED_PREFIXES` unless they are under one of ``own_prefixes`` (then they must be
+    declared).
+
+    Raises:
+        ParameterError: naming the first unknown key, with close matches.
+    """
+    overrides = getattr(node, "_parameter_overrides", {}) or {}
+    declared = set(getattr(node, "_parameters", {}))
+    own = tuple(own_prefixes)
+    cameras = {k.split(".", 1)[0] for k in overrides if "." in k and k.split(".", 1)[1] in CAMERA_KEYS}
+    for key in sorted(overrides):
+        if key in declared or key in BUILTIN_PARAMETERS or key in SHARED_PARAMETERS:
+            continue
+        if key.split(".", 1)[0] in cameras and "." in key:
+            continue
+        if any(key.startswith(p) for p in SHARED_PREFIXES) and not any(key.startswith(p) for p in own):
+            continue
+        close = difflib.get_close_matches(key, sorted(declared), n=2, cutoff=0.85)
+        hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+        raise ParameterError(f"parameter '{key}' is not a parameter of {node.get_name()}{hint}")
 
 
 # ------------------------------------------------------------------------------ node base

@@ -49,19 +49,19 @@ or a segmentation error drops that message with one throttled warning (the count
 and in ``/diagnostics``: ``dropped_bad_messages``). NaN points of the organised cloud are the
 Kinect's pixels without depth: no point there, not an error.
 
-The helpers (:func:`reject_unknown_parameters`, :class:`RateWindow`, :class:`LatestWorker`) are
-shared by the fusion and tracker nodes.
+The per-camera stage (camera_info -> segmenter, the stream pairing) is
+:class:`~fivesix_tracking.detection.camera_stage.CameraStage`, the offline pipeline's too; the
+shared node plumbing is in :mod:`.runtime` and :mod:`.workers`.
 """
 
 from __future__ import annotations
 
-import difflib
 import math
 import sys
 import time
 from collections import Counter, deque
 from types import SimpleNamespace
-from typing import Any, Iterable, Mapping
+from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -71,8 +71,13 @@ from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from . import msgs
 from .msgs import MessageError
 from .qos import RELIABLE_QOS, SENSOR_QOS
-from .runtime import FivesixNode, Param, ParameterError, drop_bad_messages, run_node, warm_up_kernels
+from ..stamp_restart import StampRestart
+from .runtime import (FivesixNode, Param, ParameterError, drop_bad_messages, reject_unknown_parameters, run_node,
+                      warm_up_kernels)
 from .workers import LatestWorker, RateWindow
+
+if TYPE_CHECKING:
+    from ..detection.camera_stage import SyncedFrame
 
 NODE_NAME = "segmenter"
 
@@ -84,7 +89,6 @@ def _warm_up_segmentation(config: Any) -> None:
 PREFIX = "segmenter."
 DETECTION_PREFIX = PREFIX + "detection."
 NS_PER_S = 1_000_000_000
-RESTART_NS = NS_PER_S  # a stamp this far behind the previous one: the input restarted (a bag loop)
 
 PARAMS = (
     Param(PREFIX + "use_points", False,
@@ -209,43 +213,7 @@ def declare_detection(node: FivesixNode, base: Any, prefix: str = DETECTION_PREF
         raise ParameterError(f"parameter '{key}': {what}" if what else str(exc)) from None
 
 
-# ------------------------------------------------------------------------------ shared helpers
-#: Parameters rclpy declares itself or that the ``/**`` block gives every node.
-BUILTIN_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})
-SHARED_PARAMETERS = frozenset({"workcell_frame", "cameras"})
-#: Prefixes of parameters the ``/**`` block holds for other nodes (``segmenter.*``), and ROS's own.
-SHARED_PREFIXES = (PREFIX, "qos_overrides.")
-CAMERA_KEYS = frozenset({"base_name", "translation", "rotation", "near", "segmentation"})
-
-
-def reject_unknown_parameters(node: Any, own_prefixes: Iterable[str] = ()) -> None:
-    """Fail on a parameter override the node does not know (a typo in the params file would
-    otherwise be ignored silently and the default used).
-
-    Allowed besides the declared parameters: rclpy's own, the camera table and
-    ``workcell_frame`` (every node gets the ``/**`` block), and parameters under
-    :data:`SHARED_PREFIXES` unless they are under one of ``own_prefixes`` (then they must be
-    declared).
-
-    Raises:
-        ParameterError: naming the first unknown key, with close matches.
-    """
-    overrides = getattr(node, "_parameter_overrides", {}) or {}
-    declared = set(getattr(node, "_parameters", {}))
-    own = tuple(own_prefixes)
-    cameras = {k.split(".", 1)[0] for k in overrides if "." in k and k.split(".", 1)[1] in CAMERA_KEYS}
-    for key in sorted(overrides):
-        if key in declared or key in BUILTIN_PARAMETERS or key in SHARED_PARAMETERS:
-            continue
-        if key.split(".", 1)[0] in cameras and "." in key:
-            continue
-        if any(key.startswith(p) for p in SHARED_PREFIXES) and not any(key.startswith(p) for p in own):
-            continue
-        close = difflib.get_close_matches(key, sorted(declared), n=2, cutoff=0.85)
-        hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
-        raise ParameterError(f"parameter '{key}' is not a parameter of {node.get_name()}{hint}")
-
-
+# ------------------------------------------------------------------------------ dropped inputs
 class Drops:
     """Dropped inputs counted by reason, with one throttled warning per reason."""
 
@@ -274,8 +242,8 @@ class SegmenterNode(FivesixNode):
                  **kwargs: Any) -> None:
         super().__init__(NODE_NAME, context=context, cli_args=cli_args, **kwargs)
         from ..bag.writer import CameraTopics
+        from ..detection.camera_stage import CameraStage
         from ..detection.config import DetectionConfig
-        from ..sync import ApproximateTimeSynchronizer
 
         camera = self.declare_params([Param("camera", "", "this segmenter's camera (a name of the table)")]).camera
         self.cameras = self.declare_camera_table()
@@ -295,22 +263,17 @@ class SegmenterNode(FivesixNode):
         self.topics = t = CameraTopics.for_camera(cam.base_name)
         self.out_points = f"/{cam.base_name}/person/points"
         self.out_mask = f"/{cam.base_name}/person/mask"
-        # the synced streams, in synchroniser topic order
-        self.streams = ["depth"] + (["colour"] if self.colour_mode else []) + (["points"] if self.p.use_points else [])
-        bound_ns = int(self.p.inter_message_lower_bound * NS_PER_S)
-        self.sync = (ApproximateTimeSynchronizer(len(self.streams), self.p.queue_size,
-                                                 max_interval_ns=int(self.p.max_interval * NS_PER_S),
-                                                 inter_message_lower_bounds_ns=[bound_ns] * len(self.streams))
-                     if len(self.streams) > 1 else None)
-        self.intrinsics = None
-        self.segmenter = None
+        self.stage = CameraStage(cam, self.config, use_points=self.p.use_points, queue_size=self.p.queue_size,
+                                 max_interval_ns=int(self.p.max_interval * NS_PER_S),
+                                 inter_message_lower_bound_ns=int(self.p.inter_message_lower_bound * NS_PER_S))
+        self.streams = list(self.stage.streams)  # the synced streams, in synchroniser topic order
         self.drops = Drops(self, self.p.log_throttle)
         self.rate = RateWindow()
         self.segment_ms: deque[float] = deque(maxlen=100)
         self.last_status = "waiting"
         self.last_points = 0
         self.last_stamp_ns = 0
-        self._last_in: dict[str, int] = {}
+        self.restart = StampRestart()  # per stream
 
         self.pub_points = self.create_publisher(PointCloud2, self.out_points, RELIABLE_QOS)
         self.pub_mask = self.create_publisher(Image, self.out_mask, RELIABLE_QOS) if self.p.publish_mask else None
@@ -335,71 +298,59 @@ class SegmenterNode(FivesixNode):
     # ------------------------------------------------------------------ inputs
     def on_info(self, msg: CameraInfo) -> None:
         from ..detection.config import DetectionError
-        from ..detection.segmenter import PersonSegmenter
 
         intr = msgs.camera_info_to_intrinsics(msg, self.topics.camera_info)
-        if intr == self.intrinsics:
-            return
+        had = self.stage.intrinsics is not None
         try:
-            seg = PersonSegmenter(self.config, intr, self.cam.segmentation, T_world_cam=self.cam.T_world_cam,
-                                  camera=self.cam.name, near=self.cam.near)
+            rebuilt = self.stage.set_info(intr)
         except DetectionError as exc:
             raise MessageError(f"{self.topics.camera_info}: {exc}") from None
-        if self.intrinsics is not None:
+        if rebuilt and had:
             self.get_logger().info(f"{self.cam.name}: camera_info changed; segmenter rebuilt")
-        self.intrinsics, self.segmenter = intr, seg
 
     def _shape(self, topic: str) -> tuple[int, int]:
-        if self.intrinsics is None:
+        intr = self.stage.intrinsics
+        if intr is None:
             raise MessageError(f"{topic}: no camera_info yet on {self.topics.camera_info}")
-        return (self.intrinsics.height, self.intrinsics.width)
+        return (intr.height, intr.width)
 
     def _restarted(self, stream: str, stamp: int) -> None:
-        last = self._last_in.get(stream)
-        self._last_in[stream] = stamp
-        if last is not None and stamp < last - RESTART_NS and self.sync is not None:
-            self.get_logger().info(f"{self.cam.name}: {stream} stamps went back {(last - stamp) / 1e9:.1f} s "
-                                   "(the input restarted): synchroniser reset")
-            self.sync.reset()
-            self._last_in = {stream: stamp}
+        back = self.restart.check(stream, stamp)
+        if back and self.stage.sync is not None:
+            self.get_logger().info(f"{self.cam.name}: {stream} {StampRestart.text(back)}: synchroniser reset")
+            self.stage.reset()
 
     def on_depth(self, msg: Image) -> None:
         topic = self.topics.depth
         depth = msgs.image_to_array(msg, topic, encodings=("16UC1", "mono16"), shape=self._shape(topic))
         stamp = msgs.header_ns(msg)
         self._restarted("depth", stamp)
-        item = (stamp, msg.header.frame_id or self.cam.frame_id, depth)
-        if self.sync is None:
-            self.worker.submit((self.segmenter, item, None, None))
-        else:
-            self._feed(0, stamp, item)
+        self._feed("depth", stamp, depth, msg.header.frame_id or self.cam.frame_id)
 
     def on_colour(self, msg: Image) -> None:
         topic = self.topics.color
         colour = msgs.image_to_array(msg, topic, encodings=("bgr8", "rgb8", "8UC3"), shape=self._shape(topic))
         stamp = msgs.header_ns(msg)
         self._restarted("colour", stamp)
-        self._feed(1, stamp, colour)
+        self._feed("colour", stamp, colour)
 
     def on_points(self, msg: PointCloud2) -> None:
         topic = self.topics.points
         xyz = msgs.cloud_to_xyz(msg, topic, shape=self._shape(topic))  # NaN pixels: no point, kept
         stamp = msgs.header_ns(msg)
         self._restarted("points", stamp)
-        self._feed(self.streams.index("points"), stamp, xyz)
+        self._feed("points", stamp, xyz)
 
-    def _feed(self, index: int, stamp: int, item: Any) -> None:
-        assert self.sync is not None
-        for s in self.sync.add(index, stamp, item):
-            got = dict(zip(self.streams, s))
-            self.worker.submit((self.segmenter, got["depth"], got.get("colour"), got.get("points")))
+    def _feed(self, stream: str, stamp: int, item: Any, frame_id: str = "") -> None:
+        for frame in self.stage.add(stream, stamp, item, frame_id):
+            self.worker.submit(frame)
 
     # ------------------------------------------------------------------ the core call (worker thread)
-    def _segment(self, job: tuple[Any, tuple[int, str, np.ndarray], np.ndarray | None, np.ndarray | None]) -> None:
-        segmenter, (stamp, frame, depth), colour, points = job
+    def _segment(self, job: SyncedFrame) -> None:
+        stamp, frame = job.stamp_ns, job.frame_id
         t0 = time.perf_counter()
         try:
-            r = segmenter.segment(depth, colour, points)
+            r = job.segment()
         except Exception as exc:  # noqa: BLE001 - a frame the core cannot handle is dropped, not fatal
             self.drops.drop("segmentation_error", f"{self.cam.name}: frame stamped {stamp} ns: "
                                                   f"{type(exc).__name__}: {exc}")
@@ -428,7 +379,7 @@ class SegmenterNode(FivesixNode):
             "segment_ms_max": float(np.max(ms)) if ms else math.nan,
             "last_status": self.last_status, "last_points": self.last_points,
             "dropped_bad_messages": bad, "skipped_busy": self.worker.replaced, **dropped,
-            "camera_info": self.intrinsics is not None,
+            "camera_info": self.stage.intrinsics is not None,
         }
         level, text = ("warn", "no frames segmented recently") if silent else ("ok", f"segmenting at {rate:.1f} Hz")
         st = msgs.diagnostic_status(f"{self.get_name()}: {self.cam.name}", level, text, values,

@@ -63,7 +63,7 @@ reads this topic as DESIGN's arm cylinders then keeps away from the envelope, ne
 thinner bones alone. The bare tracked bones stay visible as the joint spheres (ns ``joints``, at
 the tracked joints) and as ``/fivesix/joints``. Markers, DESIGN's conventions, a fixed set of
 ``(ns, id)`` every frame, each an ADD or a ``DELETE`` (a limb, joint or reach sphere not there this
-frame; everything when nobody is there):
+frame; everything when nobody is there), built by :func:`~.markers.result_markers`:
 
 * ns ``arm_cylinders``, id = the index of the bone's child joint (4 right upper arm, 5 right
   forearm, 7 left upper arm, 8 left forearm): the capsule's ``CYLINDER`` from ``a`` to ``b``
@@ -79,13 +79,15 @@ frame; everything when nobody is there):
 
 ``/fivesix/arm_cylinders_predicted``: the same, namespaces suffixed ``_predicted``, from the
 predicted envelope; its joint spheres at the tracker's predicted joints (at the tracked ones
-without a prediction), the torso and head grown by :func:`prediction_margin` ``max_speed *
-(horizon + latency)`` (:func:`inflate_cylinder`). The status gives ``prediction_margin_m`` (that
+without a prediction), the torso and head grown by
+:func:`~fivesix_tracking.tracker.envelope.prediction_margin` ``max_speed * (horizon + latency)``
+(:func:`~fivesix_tracking.tracker.envelope.inflate_cylinder`). The status gives ``prediction_margin_m`` (that
 growth), the mean capsule radius of each envelope (m, reach spheres included; null with nobody
 there), ``envelope_fallback`` and ``envelope_horizon_s`` (what the predicted envelope is for).
 
 MoveIt (``/collision_object``, when ``collision_objects`` is true and ``moveit_msgs`` imports;
-without it the node runs the same and logs once): one object per shape of the *current envelope*
+without it the node runs the same and logs once; the shapes and operations are
+:mod:`fivesix_tracking.collision_scene`'s): one object per shape of the *current envelope*
 (each capsule as the flat cylinder that holds it,
 :meth:`~fivesix_tracking.tracker.envelope.Capsule.as_cylinder`: the caps pushed out by the
 radius; a reach sphere a cylinder 2 r high) and the bare torso box and head cylinder, ids
@@ -104,7 +106,7 @@ as it) or stamped not after the previous one is dropped with one throttled warni
 of the cloud, which is tracked without them (``dropped_nonfinite_points``, a throttled warning).
 An empty cloud is valid: nobody there, every joint missing.
 
-Each cloud is tracked in a worker thread (:class:`~.segmenter_node.LatestWorker`): a cloud that
+Each cloud is tracked in a worker thread (:class:`~.workers.LatestWorker`): a cloud that
 arrives while the previous one is still being tracked replaces the one waiting
 (``skipped_busy``): the filters then take a longer step, rather than the outputs falling behind.
 ``processing_ms`` is from the cloud's arrival to the status (queueing included).
@@ -134,7 +136,7 @@ import re
 import sys
 import threading
 import time
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -145,15 +147,16 @@ from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
-from ..joints import JOINT_INDEX, JOINT_NAMES, N_JOINTS, TRACKED_JOINTS
-from ..tracker.envelope import (ARMS, MISSING, Capsule, EnvelopeConfig, envelopes, inflate_cylinder, mean_radius,
-                                prediction_margin)
-from ..tracker.shapes import ARM_BONES
+from ..collision_scene import CollisionScene, Shape, collision_shapes
+from ..joints import JOINT_NAMES, N_JOINTS, TRACKED_JOINTS
+from ..tracker.envelope import MISSING, EnvelopeConfig, envelopes, mean_radius, prediction_margin
 from . import msgs
+from .markers import RGBA_PREDICTED, result_markers
 from .qos import RELIABLE_QOS
 from ..warm_up import warm_up_tracker
-from .runtime import FivesixNode, Param, ParameterError, drop_bad_messages, run_node, warm_up_kernels
-from .segmenter_node import RESTART_NS, reject_unknown_parameters
+from ..stamp_restart import StampRestart
+from .runtime import (FivesixNode, Param, ParameterError, drop_bad_messages, reject_unknown_parameters, run_node,
+                      warm_up_kernels)
 from .workers import LatestWorker, RateWindow
 
 NODE_NAME = "tracker"
@@ -164,14 +167,6 @@ PREDICTED_TOPIC = "/fivesix/arm_cylinders_predicted"
 STATUS_TOPIC = "/fivesix/status"
 COLLISION_TOPIC = "/collision_object"
 BODY_JOINTS = ("chest", "neck", "head", "right_shoulder", "left_shoulder")
-NS_CYLINDERS, NS_ENDS, NS_REACH = "arm_cylinders", "arm_cylinder_ends", "arm_reach"
-NS_JOINTS, NS_BODY = "joints", "body"
-TORSO_ID, HEAD_ID = JOINT_INDEX["chest"], JOINT_INDEX["head"]
-#: marker id of each envelope capsule (module docstring): a bone's, the index of its child joint
-#: (its end spheres 2 id and 2 id + 1); a reach sphere's, the index of the missing joint
-BONE_IDS = {name: child for name, _, child in ARM_BONES}
-REACH_IDS = {**{f"{side}_arm_reach": e for side, _, e, _, _, _ in ARMS},
-             **{f"{side}_forearm_reach": w for side, _, _, w, _, _ in ARMS}}
 
 PARAMS = (
     Param("workcell_frame", "workcell", "frame of the fused cloud and of every output",
@@ -307,122 +302,6 @@ def body_from_params(path: str, inline: dict[str, list[float]]) -> Any:
         raise ParameterError(f"parameter 'body_config': {exc}") from None
 
 
-@dataclasses.dataclass(frozen=True)
-class Shape:
-    """One collision shape: a cylinder (``dimensions`` [height, radius]) or a box ([x, y, z]) at
-    ``position`` with ``orientation`` (x, y, z, w)."""
-
-    name: str
-    kind: str
-    dimensions: tuple[float, ...]
-    position: tuple[float, float, float]
-    orientation: tuple[float, float, float, float]
-
-
-def cylinder_shape(name: str, a: np.ndarray, b: np.ndarray, radius: float) -> Shape:
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    return Shape(name, "cylinder", (round(float(np.linalg.norm(b - a)), 6), round(float(radius), 6)),
-                 tuple(float(x) for x in 0.5 * (a + b)), msgs.axis_quaternion(b - a))  # type: ignore[arg-type]
-
-
-def box_shape(name: str, centre: np.ndarray, axes: np.ndarray, half_extents: np.ndarray) -> Shape:
-    return Shape(name, "box", tuple(round(2.0 * float(h), 6) for h in half_extents),
-                 tuple(float(x) for x in centre), msgs.matrix_quaternion(np.asarray(axes).T))  # type: ignore[arg-type]
-
-
-def collision_shapes(capsules: Sequence[Capsule], torso: Any, head: Any) -> list[Shape]:
-    """The collision shapes of one frame: each envelope capsule as the flat cylinder that holds it
-    (:meth:`Capsule.as_cylinder`), then the torso box and the head cylinder (when given)."""
-    out = []
-    for c in capsules:
-        a, b, r = c.as_cylinder()
-        out.append(cylinder_shape(c.name, a, b, r))
-    if torso is not None:
-        out.append(box_shape("torso", torso.centre, torso.axes, torso.half_extents))
-    if head is not None:
-        out.append(cylinder_shape("head", head.a, head.b, head.radius))
-    return out
-
-
-class CollisionScene:
-    """Which collision objects the planning scene holds, and the operations that keep it equal
-    to the shapes seen: ``add`` on first sight or a new size, ``move`` after, ``remove`` when a
-    shape is no longer seen."""
-
-    def __init__(self, prefix: str) -> None:
-        self.prefix = prefix
-        self.objects: dict[str, tuple[str, tuple[float, ...]]] = {}  # id -> (kind, dimensions)
-
-    def update(self, shapes: Iterable[Shape]) -> list[tuple[str, str, Shape | None]]:
-        """Operations ``(operation, object id, shape or None)`` for this frame's shapes."""
-        ops: list[tuple[str, str, Shape | None]] = []
-        seen = set()
-        for s in shapes:
-            oid = self.prefix + s.name
-            seen.add(oid)
-            known = self.objects.get(oid)
-            op = "move" if known == (s.kind, s.dimensions) else "add"
-            self.objects[oid] = (s.kind, s.dimensions)
-            ops.append((op, oid, s))
-        for oid in [o for o in self.objects if o not in seen]:
-            del self.objects[oid]
-            ops.append(("remove", oid, None))
-        return ops
-
-    def clear(self) -> list[tuple[str, str, Shape | None]]:
-        """Remove everything."""
-        return self.update(())
-
-
-def result_markers(capsules: Sequence[Capsule], joints: np.ndarray, present: np.ndarray, torso: Any, head: Any,
-                   person: bool, stamp_ns: int, frame_id: str, *, joint_radius: float, body_margin: float = 0.0,
-                   suffix: str = "", rgba: Sequence[float] = msgs.RGBA_CURRENT, topic: str = "?") -> MarkerArray:
-    """The marker array of one frame (module docstring): the envelope ``capsules``, a sphere per
-    joint present, the torso and head grown by ``body_margin``; every ``(ns, id)`` each time, a
-    DELETE for what is not there (everything when not ``person``).
-
-    Raises:
-        KeyError: a capsule name that is neither a bone nor a reach sphere of ``tracker.envelope``.
-    """
-    markers = []
-    caps = {c.name: c for c in capsules} if person else {}
-    unknown = set(caps) - set(BONE_IDS) - set(REACH_IDS)
-    if unknown:
-        raise KeyError(f"no marker id for envelope capsule(s) {sorted(unknown)}")
-    faint = (*rgba[:3], 0.5 * rgba[3])
-    kw = dict(stamp_ns=stamp_ns, frame_id=frame_id, topic=topic)
-    for name, i in BONE_IDS.items():
-        c = caps.get(name)
-        ids = (2 * i, 2 * i + 1)
-        if c is None:
-            markers.append(msgs.delete_marker(i, NS_CYLINDERS + suffix, stamp_ns, frame_id, topic))
-            markers += [msgs.delete_marker(k, NS_ENDS + suffix, stamp_ns, frame_id, topic) for k in ids]
-            continue
-        markers.append(msgs.cylinder_marker(c.a, c.b, c.radius, marker_id=i, ns=NS_CYLINDERS + suffix, rgba=rgba, **kw))
-        markers += [msgs.sphere_marker(p, c.radius, marker_id=k, ns=NS_ENDS + suffix, rgba=rgba, **kw)
-                    for p, k in zip((c.a, c.b), ids)]
-    for name, i in REACH_IDS.items():
-        c = caps.get(name)
-        markers.append(msgs.sphere_marker(c.a, c.radius, marker_id=i, ns=NS_REACH + suffix, rgba=faint, **kw)
-                       if c is not None else msgs.delete_marker(i, NS_REACH + suffix, stamp_ns, frame_id, topic))
-    for i in range(N_JOINTS):
-        ns = NS_JOINTS + suffix
-        if person and present[i] and np.all(np.isfinite(joints[i])):
-            markers.append(msgs.sphere_marker(joints[i], joint_radius, marker_id=i, ns=ns, **kw))
-        else:
-            markers.append(msgs.delete_marker(i, ns, stamp_ns, frame_id, topic))
-    ns = NS_BODY + suffix
-    if person and torso is not None:
-        markers.append(msgs.box_marker(torso.centre, torso.axes, np.asarray(torso.half_extents) + body_margin,
-                                       marker_id=TORSO_ID, ns=ns, **kw))
-        a, b, r = inflate_cylinder(head.a, head.b, head.radius, body_margin)
-        markers.append(msgs.cylinder_marker(a, b, r, marker_id=HEAD_ID, ns=ns, rgba=msgs.RGBA_BODY, **kw))
-    else:
-        markers += [msgs.delete_marker(TORSO_ID, ns, stamp_ns, frame_id, topic),
-                    msgs.delete_marker(HEAD_ID, ns, stamp_ns, frame_id, topic)]
-    return msgs.marker_array(markers)
-
-
 # ------------------------------------------------------------------------------ the node
 class TrackerNode(FivesixNode):
     """The tracker on each fused cloud (see the module docstring)."""
@@ -468,6 +347,7 @@ class TrackerNode(FivesixNode):
             else:
                 self.get_logger().info("moveit_msgs does not import: no /collision_object")
         self.last_stamp_ns: int | None = None
+        self.restart = StampRestart()
         self.last_cloud_at: float | None = None  # monotonic
         self.last_output_at: float | None = None  # monotonic, the last frame published
         self.last_result: Any = None  # the last TrackResult
@@ -507,9 +387,9 @@ class TrackerNode(FivesixNode):
                 f"({self.nonfinite_points} so far)", throttle_duration_sec=self.p.log_throttle)
         reset = False
         if self.last_stamp_ns is not None:
-            if stamp < self.last_stamp_ns - RESTART_NS:
-                self.get_logger().info(f"{IN_TOPIC}: stamps went back {(self.last_stamp_ns - stamp) / 1e9:.1f} s "
-                                       "(the input restarted): tracker reset")
+            back = self.restart.went_back(self.last_stamp_ns, stamp)
+            if back:
+                self.get_logger().info(f"{IN_TOPIC}: {StampRestart.text(back)}: tracker reset")
                 reset = True
             elif stamp <= self.last_stamp_ns:
                 self.out_of_order += 1
@@ -556,7 +436,7 @@ class TrackerNode(FivesixNode):
                                             frame, joint_radius=self.p.joint_radius, topic=CYLINDERS_TOPIC))
         self.pub_pred.publish(result_markers(predicted, pred_joints, present, r.shapes.torso, r.shapes.head, person,
                                              stamp, frame, joint_radius=self.p.joint_radius, body_margin=margin,
-                                             suffix="_predicted", rgba=msgs.RGBA_PREDICTED, topic=PREDICTED_TOPIC))
+                                             suffix="_predicted", rgba=RGBA_PREDICTED, topic=PREDICTED_TOPIC))
         if self.pub_collision is not None:
             self._publish_collision(collision_shapes(current, r.shapes.torso, r.shapes.head) if person else [], stamp)
         processing_ms = 1000.0 * (time.perf_counter() - t0)

@@ -21,10 +21,10 @@ from typing import Mapping, Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..synth import labels as L
-from ..transforms import apply
-from .config import DetectionError
-from .points import mask_to_points
+from .detection.config import DetectionError
+from .detection.points import mask_to_points
+from .synth import labels as L
+from .transforms import apply
 
 ARM_LABELS = tuple(L.ARM_LABELS)
 PERSON_LABELS = tuple(range(L.PERSON_MIN, L.PERSON_MAX + 1))
