@@ -29,6 +29,7 @@ class Intrinsics:
 
     @property
     def K(self) -> np.ndarray:
+        """The 3x3 camera matrix [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]."""
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
     def ray_directions(self) -> np.ndarray:

@@ -44,6 +44,8 @@ def _progress(label: str):
 
 
 def cmd_synth(args: argparse.Namespace) -> int:
+    """``fivesix synth``: render sequences (one, or a dataset) to rosbag2 directories with their ground truth;
+    returns the exit code (2 on a bad argument)."""
     from .synth.dataset import ACTIONS, DatasetError, dataset, sequence
     from .synth.output import write_sequence
     from .synth.rig import RigError, default_rig, load_rig
@@ -206,6 +208,8 @@ def _eval_datas(args, progress_label=True):
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
+    """``fivesix eval``: score the tracker (or ``--stage detection``) on bags or the 5six dataset and print
+    the table or JSON; returns the exit code (2 on a bad argument)."""
     from .evaluation import score, track_sequence
     from .tracker.profiles import TrackerConfigError
 
@@ -293,6 +297,7 @@ def _print_eval(r: dict) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``fivesix`` argument parser with one sub-command per ``cmd_*`` function."""
     from .synth.dataset import ACTIONS
     from .synth.subjects import SUBJECTS
 
@@ -392,6 +397,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The ``fivesix`` entry point: parse ``argv`` (default: the command line) and run the sub-command;
+    returns its exit code."""
     args = build_parser().parse_args(argv)
     if args.cmd == "synth" and not args.dataset and args.motion is None and (args.subject is None or args.action is None):
         print("fivesix synth: give --subject and --action, or --motion CSV, or --dataset 5six", file=sys.stderr)

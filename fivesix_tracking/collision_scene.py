@@ -32,12 +32,17 @@ class Shape:
 
 
 def cylinder_shape(name: str, a: np.ndarray, b: np.ndarray, radius: float) -> Shape:
+    """The collision cylinder from cap centre ``a`` to ``b`` (m, workcell frame) of ``radius``: dimensions
+    [height, radius] (rounded to the micrometre, so a shape that did not change keeps its size), pose at
+    the midpoint with z along ``b - a``."""
     a, b = np.asarray(a, float), np.asarray(b, float)
     return Shape(name, "cylinder", (round(float(np.linalg.norm(b - a)), 6), round(float(radius), 6)),
                  tuple(float(x) for x in 0.5 * (a + b)), axis_quaternion(b - a))  # type: ignore[arg-type]
 
 
 def box_shape(name: str, centre: np.ndarray, axes: np.ndarray, half_extents: np.ndarray) -> Shape:
+    """The collision box at ``centre`` whose rows of ``axes`` (3, 3) are its x, y, z unit axes: dimensions the
+    full extents (2 * ``half_extents``, rounded to the micrometre)."""
     return Shape(name, "box", tuple(round(2.0 * float(h), 6) for h in half_extents),
                  tuple(float(x) for x in centre), matrix_quaternion(np.asarray(axes).T))  # type: ignore[arg-type]
 

@@ -45,10 +45,12 @@ class CameraConfig:
 
     @property
     def T_world_cam(self) -> np.ndarray:
+        """The 4x4 camera -> workcell transform of ``translation`` and ``rotation``."""
         return from_translation_quat(self.translation, self.rotation)
 
     @property
     def frame_id(self) -> str:
+        """The frame of the camera's depth images and clouds, ``<base_name>_ir_optical_frame``."""
         return f"{self.base_name}_ir_optical_frame"
 
 
@@ -56,6 +58,8 @@ SEGMENTATION_MODES = ("colour", "background")
 
 
 def camera_entry(T_world_cam: np.ndarray, *, base_name: str, near: bool, segmentation: str) -> dict:
+    """One camera's entry of the camera table (workcell.yaml): ``T_world_cam`` as translation and quaternion
+    (x, y, z, w), with its base name, near flag and segmentation mode."""
     q = matrix_to_quat(T_world_cam[:3, :3])
     return {
         "base_name": base_name,

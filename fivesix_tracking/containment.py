@@ -71,11 +71,13 @@ class ArmSurface:
         return len(self.offsets) - 1
 
     def frame(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Frame ``i``'s true arm points (M, 3), their limb labels (M,) and capture-time offsets (M,) s."""
         a, b = int(self.offsets[i]), int(self.offsets[i + 1])
         return self.points[a:b], self.labels[a:b], self.dt[a:b]
 
     @staticmethod
     def from_frames(frames: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> "ArmSurface":
+        """One :class:`ArmSurface` of per-frame (points, labels, dt) triples, in frame order."""
         offs = np.cumsum([0] + [len(f[0]) for f in frames]).astype(np.int64)
         cat = lambda k, dt, shape: (np.concatenate([np.asarray(f[k], dt).reshape(shape) for f in frames])  # noqa: E731
                                     if frames else np.zeros((0,) + shape[1:], dt))
@@ -83,10 +85,14 @@ class ArmSurface:
 
     # FusedCache stores these arrays under these names
     def arrays(self) -> dict[str, np.ndarray]:
+        """The arrays to store (``arm_points``, ``arm_labels``, ``arm_dt``, ``arm_offsets``), as
+        :meth:`from_arrays` reads them."""
         return {"arm_points": self.points, "arm_labels": self.labels, "arm_dt": self.dt, "arm_offsets": self.offsets}
 
     @staticmethod
     def from_arrays(z: Any) -> "ArmSurface | None":
+        """The :class:`ArmSurface` stored in ``z`` (an ``np.load`` result or a mapping) by :meth:`arrays`, or
+        ``None`` when ``z`` holds none."""
         if "arm_offsets" not in getattr(z, "files", z):
             return None
         return ArmSurface(np.asarray(z["arm_points"]), np.asarray(z["arm_labels"]), np.asarray(z["arm_dt"]),
@@ -154,11 +160,14 @@ class ArmSurfaceCollector:
         self.frames: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
 
     def add(self, frame: Any) -> None:
+        """The true arm surface of ``frame`` (a :class:`WorkcellFrame`), as the cameras captured it; call with
+        every frame, in order."""
         dts = camera_capture_offsets(self.wc, frame.index, frame.t)
         rng = np.random.default_rng([self.seed, frame.index])
         self.frames.append(frame_arm_surface(frame, self.wc.rig, dts, self.max_points, rng))
 
     def result(self) -> ArmSurface:
+        """The surfaces of all frames added, as one :class:`ArmSurface`."""
         return ArmSurface.from_frames(self.frames)
 
 

@@ -51,10 +51,12 @@ TAIL_LINES = 12
 
 
 def say(text: str = "") -> None:
+    """Print one line of the demo's narration to stdout, flushed at once."""
     print(text, flush=True)
 
 
 def warn(text: str) -> None:
+    """Print one line to stderr, flushed at once."""
     print(text, file=sys.stderr, flush=True)
 
 

@@ -223,7 +223,7 @@ def track_sequence(data: SequenceData, profile: str = "seed", tracker: Any = Non
 def score(datas: list[SequenceData], outs: list[TrackOutput], envelope: dict | bool | None = None) -> dict:
     """The tracking metrics, and containment (``containment.containment_scores``; ``envelope``:
     its keyword arguments, e.g. ``latency_s``, ``horizon_s``, ``config``; False: no containment,
-    about 3 ms an output saved)."""
+    which is faster)."""
     from .containment import containment_scores
 
     m = TrackingMetrics(skip_s=1.0)
@@ -253,19 +253,24 @@ class FusedCache:
 
     @staticmethod
     def code_hash() -> str:
+        """A hash of the code the fused clouds depend on (synth, detection, fusion, the pipeline and sync): a
+        change in any of it invalidates the cache."""
         here = Path(__file__).parent
         h = hashlib.sha1()
         for p in sorted([*here.glob("synth/*.py"), *here.glob("detection/*.py"), here / "fusion.py",
-                         here / "pipeline.py", here / "set_assembler.py", here / "sync.py"]):
+                         here / "pipeline.py", here / "set_assembler.py", here / "set_fusion.py", here / "sync.py"]):
             h.update(p.read_bytes())
         return h.hexdigest()[:12]
 
     def key(self, seq, cameras, detection, singles: bool = False) -> str:
+        """The cache key of ``seq`` detected with ``cameras`` and ``detection`` (and singles): its name and a
+        hash of everything that changes the clouds."""
         h = hashlib.sha1(repr((seq.name, seq.seed, seq.fps, seq.n_frames, sorted(cameras or []),
                                sorted((detection or {}).items()), singles, self.code_hash())).encode())
         return f"{seq.name}-{h.hexdigest()[:16]}"
 
     def load(self, key: str) -> SequenceData | None:
+        """The :class:`SequenceData` stored under ``key``, or ``None`` when there is none."""
         p = self.root / f"{key}.npz"
         if not p.exists():
             return None
@@ -286,6 +291,8 @@ class FusedCache:
                             ArmSurface.from_arrays(z))
 
     def save(self, key: str, d: SequenceData) -> None:
+        """Store ``d`` under ``key`` (written to a temporary file and renamed, so a reader never sees half a
+        file)."""
         self.root.mkdir(parents=True, exist_ok=True)
         offs = np.cumsum([0] + [len(c) for c in d.clouds])
         pts = np.concatenate(d.clouds) if d.clouds else np.zeros((0, 3), np.float32)
@@ -332,6 +339,8 @@ class DetectionScorer:
 
     def add_gt(self, camera: str, stamp_ns: int, labels: np.ndarray, published: np.ndarray, true: np.ndarray | None,
                intrinsics) -> None:
+        """Keep one camera frame's ground truth (labels; the true depth where the published one has depth,
+        else the published) to score the set that holds it (only the last ``keep`` frames when given)."""
         depth = published if true is None else np.where(published > 0, true, 0).astype(np.uint16)
         self._gt[(camera, int(stamp_ns))] = _GTView(camera, labels, depth, intrinsics)
         if self.keep is not None and len(self._gt) > self.keep:
@@ -339,6 +348,8 @@ class DetectionScorer:
                 del self._gt[k]
 
     def score(self, fs, groups: dict) -> None:
+        """Score the fused set ``fs`` (its masks and fused points) against the ground truth kept for its
+        cameras' frames and add the row, tagged with ``groups``; a set with none of them kept is skipped."""
         from .detection_scoring import score_frame
 
         views, masks = [], {}

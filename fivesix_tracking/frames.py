@@ -38,4 +38,5 @@ class CameraFrame:
 
     @property
     def frame_id(self) -> str:
+        """The frame of the camera's depth images, ``<camera>_ir_optical_frame``."""
         return f"{self.camera}_ir_optical_frame"

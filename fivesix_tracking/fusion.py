@@ -11,13 +11,13 @@
   neighbour further than that counts as ``max_search_m``, which only ever marks an outlier).
   The grid is a dense array over the cloud's box of cells (k <= 4, the usual case: a person
   cloud), else a hash; both give the same numbers bit for bit. scipy's cKDTree gives the same
-  numbers 2-4x slower on this machine.
+  numbers, slower (``bench/kernel_notes.py``; the README has the figures).
 - :func:`voxel_grid` / :func:`merge_voxel`: down-sampling, one centroid per occupied voxel
   (by default 1.5 cm, before the filter; see :class:`FusionConfig`).
 - :class:`CloudFusion`: the fusion node's per-frame call, with a :class:`FusionConfig`.
 
 All kernels are single-threaded on purpose: on the shared 2-core machine numba's worker threads
-lost more to contention (2x slower under load) than they gained.
+lost more to contention than they gained.
 """
 
 from __future__ import annotations
@@ -61,6 +61,12 @@ def extrinsics_matrix(translation: Iterable[float], quaternion: Iterable[float])
 
 
 def check_transform(T: Any, name: str = "transform") -> np.ndarray:
+    """``T`` as a float64 4x4 rigid transform.
+
+    Raises:
+        FusionError: not a finite 4x4, a rotation that is not orthonormal (or a reflection), or a
+            bottom row other than 0 0 0 1 (naming ``name``).
+    """
     T = np.asarray(T, dtype=np.float64)
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
         raise FusionError(f"{name}: expected a finite 4x4 matrix, got shape {T.shape}")
@@ -518,7 +524,7 @@ def _knn_dense_cells(X, Y, Z, P, C, lin, start, sx, sy, cell, k, max_shell, out_
     the 27 cells around it (9 runs of sorted points, a column of three cells along z each) are
     gathered once; each of its points computes its float32 squared distances to them (a
     vectorised loop) and keeps the 4 smallest in registers through a branch-free min/max network
-    (a branchy sorted insert mispredicts on every insertion: 3x slower here), and continues
+    (a branchy sorted insert mispredicts on every insertion), and continues
     shell by shell where its k-th distance is not yet certain. ``sx``, ``sy``: the linear index
     strides of x and y (z: 1)."""
     n = X.shape[0]
@@ -839,12 +845,20 @@ class FusionConfig:
 
     @property
     def knn_cell(self) -> float:
+        """The k-NN grid cell (m): ``knn_cell_m`` when set, else 2.5 voxels after a voxel grid that comes
+        first, else 15 mm."""
         if self.knn_cell_m > 0:
             return self.knn_cell_m
         return 2.5 * self.voxel_size_m if self.voxel_size_m > 0 and self.voxel_first else 0.015
 
     @staticmethod
     def from_dict(d: Mapping[str, Any] | None, key: str = "fusion") -> "FusionConfig":
+        """A :class:`FusionConfig` of the mapping ``d`` over the defaults.
+
+        Raises:
+            FusionError: not a mapping, an unknown key, or a value of the wrong type or out of range
+                (the message starts with ``key.<field>``).
+        """
         if d is not None and not isinstance(d, Mapping):
             raise FusionError(f"{key}: expected a mapping, got {d!r}")
         d = dict(d or {})
@@ -897,6 +911,12 @@ class CloudFusion:
         self._rt = {k: (np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3])) for k, T in self.transforms.items()}
 
     def fuse(self, clouds: Mapping[str, Any]) -> FusedCloud:
+        """Fuse one set's clouds (camera -> (N, 3) camera-frame points, merged in the mapping's order) into
+        the workcell frame: merge, outlier filter and voxel grid as configured.
+
+        Raises:
+            FusionError: a camera not configured, or more cameras than the merge holds.
+        """
         for name in clouds:
             if name not in self.transforms:
                 raise FusionError(f"{name}: not a configured camera ({', '.join(self.transforms)})")

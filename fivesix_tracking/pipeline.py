@@ -51,10 +51,12 @@ class StageTimes:
     counts: dict[str, int] = field(default_factory=lambda: defaultdict(int))
 
     def add(self, stage: str, dt: float) -> None:
+        """Add ``dt`` seconds spent in ``stage``."""
         self.seconds[stage] += dt
         self.counts[stage] += 1
 
     def ms(self) -> dict[str, float]:
+        """The mean milliseconds per call of each stage, by stage name."""
         return {k: round(1000.0 * v / max(self.counts[k], 1), 2) for k, v in sorted(self.seconds.items())}
 
 

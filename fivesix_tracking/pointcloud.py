@@ -58,6 +58,7 @@ class PointFields:
 
     @property
     def names(self) -> tuple[str, ...]:
+        """The field names, in layout order."""
         return tuple(f.name for f in self.fields)
 
     def offset(self, name: str) -> int:

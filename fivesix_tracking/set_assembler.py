@@ -31,6 +31,7 @@ class CameraSet:
         return (sum(s) + len(s) // 2) // len(s)  # integer mean: a float loses ns at epoch stamps
 
     def messages(self) -> dict[str, Any]:
+        """The set's messages by camera, in the order they joined."""
         return {k: m for k, (_, m) in self.members.items()}
 
 

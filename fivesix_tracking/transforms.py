@@ -63,6 +63,7 @@ def matrix_quaternion(rotation: np.ndarray) -> tuple[float, float, float, float]
 
 
 def homogeneous(R: np.ndarray, t) -> np.ndarray:
+    """The 4x4 transform of rotation ``R`` (3, 3) and translation ``t`` (3,)."""
     T = np.eye(4)
     T[:3, :3] = R
     T[:3, 3] = t
@@ -75,6 +76,7 @@ def from_translation_quat(t, q) -> np.ndarray:
 
 
 def invert(T: np.ndarray) -> np.ndarray:
+    """The inverse of a rigid 4x4 transform."""
     R = T[:3, :3]
     return homogeneous(R.T, -R.T @ T[:3, 3])
 
@@ -85,6 +87,7 @@ def apply(T: np.ndarray, pts: np.ndarray) -> np.ndarray:
 
 
 def axis_angle(axis, angle: float) -> np.ndarray:
+    """The 3x3 rotation by ``angle`` (rad) about ``axis`` (any length > 0; Rodrigues)."""
     a = np.asarray(axis, dtype=np.float64)
     a = a / np.linalg.norm(a)
     K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])

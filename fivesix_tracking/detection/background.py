@@ -146,6 +146,7 @@ class BackgroundModel:
 
     @property
     def ready(self) -> bool:
+        """Whether the background model is learnt (or set) and frames can be segmented."""
         return self.background is not None
 
     def set(self, empty_depth: np.ndarray) -> None:
@@ -169,6 +170,7 @@ class BackgroundModel:
         return self.ready
 
     def reset(self) -> None:
+        """Forget the model and the frames it was being learnt from."""
         self._frames = []
         self.background = None
 

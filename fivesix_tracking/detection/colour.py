@@ -194,6 +194,8 @@ class SeedGate:
     zone: tuple  # ((x0, x1), (y0, y1), (z0, z1)) metres, workcell frame
 
     def accepts(self, centroid_cam: np.ndarray) -> bool:
+        """Whether a blob's centroid (3,), camera frame in metres, lies in the clinician's zone of the
+        workcell frame."""
         c = self.T_world_cam[:3, :3] @ centroid_cam + self.T_world_cam[:3, 3]
         (x0, x1), (y0, y1), (z0, z1) = self.zone
         return bool(x0 <= c[0] <= x1 and y0 <= c[1] <= y1 and z0 <= c[2] <= z1)
@@ -384,10 +386,16 @@ class ColourSeeds:
 
     @property
     def has_colour(self) -> bool:
+        """Whether any row of the colour image carries colour (an all-black image has none)."""
         return self.coloured_rows[1] > self.coloured_rows[0]
 
 
 def check_colour(colour: np.ndarray, shape: tuple[int, int] | None = None) -> np.ndarray:
+    """The colour image as a contiguous (H, W, 3) uint8 bgr8 array.
+
+    Raises:
+        DetectionError: not (H, W, 3), not uint8, or not of ``shape`` (H, W) when given.
+    """
     if not isinstance(colour, np.ndarray) or colour.ndim != 3 or colour.shape[2] != 3:
         raise DetectionError(f"colour must be an (H, W, 3) bgr8 array, got "
                              f"{getattr(colour, 'shape', type(colour).__name__)}")
@@ -400,6 +408,7 @@ def check_colour(colour: np.ndarray, shape: tuple[int, int] | None = None) -> np
 
 
 def coloured_row_span(rows: np.ndarray) -> tuple[int, int]:
+    """The rows [first, last + 1) flagged in ``rows`` (bool per image row), (0, 0) for none."""
     idx = np.flatnonzero(rows)
     if idx.size == 0:
         return (0, 0)

@@ -103,6 +103,13 @@ class HSVRange:
 
     @staticmethod
     def parse(key: str, d: Any, default: "HSVRange") -> "HSVRange":
+        """An :class:`HSVRange` from a mapping of ``h``, ``s``, ``v`` pairs over ``default`` (``h`` may wrap:
+        low > high, the red hues).
+
+        Raises:
+            DetectionConfigError: an unknown key, a value out of range (h 0..179, s and v 0..255) or an
+                s/v pair with low > high; the message starts with the full key.
+        """
         vals = _mapping(key, d, ("h", "s", "v"))
         h = _pair_int(f"{key}.h", vals.get("h", default.h), 0, 179)
         s = _pair_int(f"{key}.s", vals.get("s", default.s), 0, 255)

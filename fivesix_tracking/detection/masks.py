@@ -104,6 +104,7 @@ def keep_components(mask: np.ndarray, min_area: int = 0, n_largest: int = -1, co
 
 @lru_cache(maxsize=64)
 def ellipse(size: int) -> np.ndarray:
+    """The elliptic ``size`` x ``size`` structuring element (uint8), cached."""
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
 
 
@@ -131,7 +132,8 @@ def on_roi(mask: np.ndarray, pad: int, fn, bbox: tuple[int, int, int, int] | Non
 def bounding_rect(mask: np.ndarray, window: tuple[int, int, int, int] | None = None) -> tuple[int, int, int, int]:
     """cv2.boundingRect of ``mask`` (x, y, w, h; all zero if empty), looked for only inside
     ``window`` (x, y, w, h) when given, which must hold all of the mask's nonzero pixels: a
-    scan of the whole image costs ~40 us here, and most masks come from a known window."""
+    scan of the whole image costs several times a window's (``bench/kernel_notes.py``), and most
+    masks come from a known window."""
     if window is None:
         return cv2.boundingRect(mask)
     x0, y0, w, h = window

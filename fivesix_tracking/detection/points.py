@@ -59,6 +59,11 @@ def _deproject_mask(mask, depth, ru, rv, dmin, dmax, y0, y1, x0, x1, R, t, b, us
 
 
 def check_intrinsics(intr: Intrinsics, shape: tuple[int, int]) -> None:
+    """Check that ``intr`` describes images of ``shape`` (H, W) and has finite, positive focal lengths.
+
+    Raises:
+        DetectionError: the size differs, or fx, fy, cx, cy are not usable.
+    """
     if (intr.height, intr.width) != tuple(shape):
         raise DetectionError(f"image is {shape[1]}x{shape[0]} but camera_info says {intr.width}x{intr.height}")
     if not all(np.isfinite([intr.fx, intr.fy, intr.cx, intr.cy])) or intr.fx <= 0 or intr.fy <= 0:

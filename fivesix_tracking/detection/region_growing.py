@@ -143,6 +143,9 @@ class Zone:
 
     @staticmethod
     def make(intr, T_world_cam: np.ndarray, box) -> "Zone":
+        """The zone ``box`` ((xmin, xmax), (ymin, ymax), (zmin, zmax), workcell frame, m) as seen by one
+        camera: each pixel's ray in the workcell frame and the camera's origin, so a pixel's depth tells
+        whether its point is inside."""
         T = np.asarray(T_world_cam, dtype=np.float64)
         d = intr.ray_directions()  # (H, W, 3) camera frame, z = 1
         rays = np.ascontiguousarray((d @ T[:3, :3].T).astype(np.float32))
@@ -168,6 +171,11 @@ class GrowResult:
 
 
 def check_depth(depth: np.ndarray, shape: tuple[int, int] | None = None) -> np.ndarray:
+    """The depth image as a contiguous (H, W) uint16 array (mm).
+
+    Raises:
+        DetectionError: not 2-D, not uint16, or not of ``shape`` (H, W) when given.
+    """
     if not isinstance(depth, np.ndarray) or depth.ndim != 2:
         raise DetectionError(f"depth must be an (H, W) uint16 array (mm), got "
                              f"{getattr(depth, 'shape', type(depth).__name__)}")

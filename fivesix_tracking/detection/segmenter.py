@@ -53,6 +53,7 @@ class SegmentationResult:
 
     @property
     def empty(self) -> bool:
+        """Whether no person point was found."""
         return len(self.points_cam) == 0
 
 

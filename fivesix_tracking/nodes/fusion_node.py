@@ -204,6 +204,13 @@ class FusionNode(FivesixNode):
             a.dropped_late = a.dropped_incomplete = 0
 
     def on_cloud(self, camera: str, topic: str, msg: PointCloud2) -> None:
+        """One camera's person cloud: checked (frame, finite points), noted for the camera's health and added
+        to the open sets; the sets it completes are handed to the fusion worker. A restart of the input
+        (stamps going back) resets the sets.
+
+        Raises:
+            MessageError: a cloud that cannot be read or is in another frame (dropped by the caller).
+        """
         xyz, nonfinite = msgs.cloud_to_points(msg, topic, frame_id=self.by_name[camera].frame_id)
         stamp = msgs.header_ns(msg)
         if nonfinite:
@@ -266,14 +273,18 @@ class FusionNode(FivesixNode):
 
     # ------------------------------------------------------------------ camera health
     def stale(self) -> list[str]:
+        """The cameras fused without at the moment (silent for ``camera_timeout``), in table order."""
         return [c for c in self.order if c not in self.active]
 
     def state(self, camera: str) -> str:
+        """``camera``'s state: ``stale``, ``waiting`` (never heard) or ``ok``."""
         if camera not in self.active:
             return "stale"
         return "waiting" if self.last_seen[camera] is None else "ok"
 
     def check_cameras(self) -> None:
+        """Mark the cameras silent for more than ``camera_timeout`` stale (timer): they are fused without,
+        logged and reported on ``/fivesix/status``."""
         now = time.monotonic()
         if self.first_cloud_at is None:
             return  # nothing heard yet: every camera is waiting (the rig may still be starting)
@@ -299,6 +310,7 @@ class FusionNode(FivesixNode):
             "active_cameras": [c for c in self.order if c in self.active], "stale_cameras": self.stale()}))
 
     def publish_diagnostics(self) -> None:
+        """Publish one status per camera and the summary on ``/diagnostics`` (timer)."""
         now = time.monotonic()
         self._count_drops()
         statuses = []
@@ -332,6 +344,7 @@ class FusionNode(FivesixNode):
         self.pub_diag.publish(msgs.diagnostic_array(statuses, self.last_in_ns))
 
     def stop(self) -> None:
+        """Stop the fusion worker thread."""
         self.worker.stop()
 
 
@@ -339,6 +352,7 @@ make_node = FusionNode
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the fusion node (``argv``: the command line, ``--ros-args`` included); returns the exit code."""
     return run_node(FusionNode, argv)
 
 

@@ -66,6 +66,7 @@ class DemoMonitor(Node):
         self.create_subscription(MarkerArray, CYLINDERS_TOPIC, self._guard(self.on_cylinders), reliable_qos(5))
 
     def now_ns(self) -> int:
+        """The node's clock now, in ns."""
         return self.get_clock().now().nanoseconds
 
     def _guard(self, fn: Any) -> Any:
@@ -78,27 +79,33 @@ class DemoMonitor(Node):
 
     # ------------------------------------------------------------------ callbacks
     def on_joints(self, msg: PoseArray) -> None:
+        """Add the tracker's joints to the live score."""
         now = self.now_ns()
         self.score.add_estimate(msgs.header_ns(msg), msgs.pose_array_to_joints(msg, JOINTS_TOPIC), now)
 
     def on_truth(self, msg: PoseArray) -> None:
+        """Add the ground-truth joints to the live score."""
         now = self.now_ns()
         self.score.add_truth(msgs.header_ns(msg), msgs.pose_array_to_joints(msg, TRUTH_TOPIC), now)
 
     def on_observed(self, msg: JointState) -> None:
+        """Add the ground truth's observed flags to the live score."""
         now = self.now_ns()
         self.score.add_observed(msgs.header_ns(msg), msgs.joint_state_to_observed(msg, OBSERVED_TOPIC), now)
 
     def on_status(self, msg: String) -> None:
+        """Note the cameras of the last fused set from fusion's ``/fivesix/status``."""
         d = msgs.string_json(msg, STATUS_TOPIC)
         if d.get("node") == "fusion" and d.get("event") == "set":
             self.last_set_cameras = [str(c) for c in d.get("cameras", [])]
 
     def on_cloud(self, msg: PointCloud2) -> None:
+        """Keep the fused cloud (for the containment score) and count it."""
         self.n_clouds += 1
         self.clouds.append((msgs.header_ns(msg), msg))
 
     def on_cylinders(self, msg: MarkerArray) -> None:
+        """Keep the envelope's marker array, by its stamp (for the containment score)."""
         if msg.markers:
             self.cylinders.append((msgs.header_ns(msg.markers[0]), msg))
 

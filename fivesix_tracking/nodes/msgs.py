@@ -33,7 +33,7 @@ Conversions (DESIGN, "Frames and units" and "Node graph and topics"):
   boxes [x, y, z].
 
 Speed (shared/ROS_NOTES.md): message ``data`` is always assigned ``bytes`` (``arr.tobytes()``),
-never an ndarray (element-by-element, about 100x slower); decoding returns read-only zero-copy
+never an ndarray (element by element, far slower: measured there); decoding returns read-only zero-copy
 views into the message buffer where the layout allows: copy before modifying.
 """
 

@@ -231,6 +231,7 @@ class PlayerNode(FivesixNode):
         self._stop.wait(0.2)
 
     def stop(self) -> None:
+        """Stop the playback thread (waiting up to 5 s) and close the bag."""
         self._stop.set()
         thread = getattr(self, "_thread", None)
         if thread is not None and thread is not threading.current_thread():

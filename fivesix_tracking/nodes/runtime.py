@@ -105,8 +105,8 @@ def _writable_dir(path: str | os.PathLike) -> bool:
 def configure_process() -> dict[str, str]:
     """Prepare this process for rclpy and large messages; returns what was applied.
 
-    * glibc ``mallopt``: mmap threshold 16 MB, trim threshold 128 MB (ROS_NOTES: p99 latency of
-      30 Hz clouds 23 -> 10.6 ms), unless the ``MALLOC_*_`` variables already set them;
+    * glibc ``mallopt``: mmap threshold 16 MB, trim threshold 128 MB (it cuts the p99 latency of
+      30 Hz clouds: measured in shared/ROS_NOTES.md), unless the ``MALLOC_*_`` variables already set them;
     * ``ROS_LOG_DIR``: a temporary folder when unset or unwritable (else ``rclpy.init`` fails);
     * ``FASTRTPS_DEFAULT_PROFILES_FILE``: the shipped 64 MB shared-memory profile, when neither
       it nor ``FASTDDS_DEFAULT_PROFILES_FILE`` is set.
@@ -170,6 +170,7 @@ class Param:
 
     @property
     def param_type(self) -> Parameter.Type:
+        """The ROS parameter type: ``type`` when given, else that of ``default``."""
         if self.type is not None:
             return self.type
         return Parameter.Type.from_parameter_value(self.default)

@@ -224,6 +224,8 @@ class Drops:
         self._last: dict[str, float] = {}
 
     def drop(self, reason: str, text: str) -> None:
+        """Count one input dropped for ``reason`` and warn with ``text``, at most once per ``throttle_s`` per
+        reason."""
         self.counts[reason] += 1
         now = time.monotonic()
         last = self._last.get(reason)
@@ -297,6 +299,12 @@ class SegmenterNode(FivesixNode):
 
     # ------------------------------------------------------------------ inputs
     def on_info(self, msg: CameraInfo) -> None:
+        """A camera_info: (re)build the segmenter when the intrinsics are new.
+
+        Raises:
+            MessageError: a camera_info that cannot be read or that the segmenter rejects (dropped by
+                the caller).
+        """
         from ..detection.config import DetectionError
 
         intr = msgs.camera_info_to_intrinsics(msg, self.topics.camera_info)
@@ -321,6 +329,11 @@ class SegmenterNode(FivesixNode):
             self.stage.reset()
 
     def on_depth(self, msg: Image) -> None:
+        """A depth image: to the stage (synced, or a frame of its own in background mode).
+
+        Raises:
+            MessageError: a wrong encoding or size, or no camera_info yet (dropped by the caller).
+        """
         topic = self.topics.depth
         depth = msgs.image_to_array(msg, topic, encodings=("16UC1", "mono16"), shape=self._shape(topic))
         stamp = msgs.header_ns(msg)
@@ -328,6 +341,11 @@ class SegmenterNode(FivesixNode):
         self._feed("depth", stamp, depth, msg.header.frame_id or self.cam.frame_id)
 
     def on_colour(self, msg: Image) -> None:
+        """A colour image (colour mode): to the stage, to be paired with a depth image.
+
+        Raises:
+            MessageError: a wrong encoding or size, or no camera_info yet (dropped by the caller).
+        """
         topic = self.topics.color
         colour = msgs.image_to_array(msg, topic, encodings=("bgr8", "rgb8", "8UC3"), shape=self._shape(topic))
         stamp = msgs.header_ns(msg)
@@ -335,6 +353,11 @@ class SegmenterNode(FivesixNode):
         self._feed("colour", stamp, colour)
 
     def on_points(self, msg: PointCloud2) -> None:
+        """An organised cloud (``use_points``): to the stage, to be paired with a depth image.
+
+        Raises:
+            MessageError: a bad layout or size, or no camera_info yet (dropped by the caller).
+        """
         topic = self.topics.points
         xyz = msgs.cloud_to_xyz(msg, topic, shape=self._shape(topic))  # NaN pixels: no point, kept
         stamp = msgs.header_ns(msg)
@@ -364,6 +387,7 @@ class SegmenterNode(FivesixNode):
 
     # ------------------------------------------------------------------ diagnostics
     def publish_diagnostics(self) -> None:
+        """Publish the camera's status on ``/diagnostics`` (timer): rate, segmentation times, drops."""
         now = time.monotonic()
         rate = self.rate.rate(now)
         last = self.rate.last
@@ -387,6 +411,7 @@ class SegmenterNode(FivesixNode):
         self.pub_diag.publish(msgs.diagnostic_array([st], self.last_stamp_ns))
 
     def stop(self) -> None:
+        """Stop the segmentation worker thread."""
         self.worker.stop()
 
 
@@ -394,6 +419,7 @@ make_node = SegmenterNode
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one segmenter node (``argv``: the command line, ``--ros-args`` included); returns the exit code."""
     return run_node(SegmenterNode, argv)
 
 

@@ -31,16 +31,16 @@ time at the start of playback, + the sequence duration per loop), so ``now - sta
 is a real latency; with ``stamps: sequence`` they are the sequence's own (as in its bag, on
 2026-01-01), repeated on each loop.
 
-Rendering takes about 150 ms per four-camera frame on a 2-core machine: at 30 Hz it cannot keep
-up. It runs ahead in a background thread into a bounded queue; a publishing thread sends each
+Rendering a four-camera frame takes longer than a 30 Hz period on a 2-core machine (the README
+has ``bench/render_bench.py``'s figures): at 30 Hz it cannot keep up. It runs ahead in a background thread into a bounded queue; a publishing thread sends each
 frame when it is due. When the renderer falls behind it skips ahead to the first frame it can
 still finish on time, and a frame that is ready too late (more than one period) is dropped: both
 count as ``frames_dropped_late``. ``/diagnostics`` reports the asked and achieved frame rates,
 the drops and the render time, as measured.
 
 Parameters (read-only): ``subject`` (1-5), ``action`` (1-6), ``fps`` (5.0 or 30.0), ``seed``
-(-1: the sequence's own), ``points`` (bool, false: the organised cloud costs ~7 MB and ~30 ms a
-camera), ``loop`` (bool, true), ``frames`` (0: the whole sequence), ``rig`` (YAML rig file, empty:
+(-1: the sequence's own), ``points`` (bool, false: the organised clouds quadruple a frame's bytes,
+README), ``loop`` (bool, true), ``frames`` (0: the whole sequence), ``rig`` (YAML rig file, empty:
 the default four Kinects), ``stamps`` (live | sequence), ``queue_size`` (frames rendered ahead),
 ``prefill`` (frames rendered before the first is published, default 2),
 ``wait_for_subscribers`` / ``delay`` (as the player's).
@@ -516,6 +516,7 @@ class SyntheticWorkcellNode(FivesixNode):
         self._diag_pub.publish(arr)
 
     def stop(self) -> None:
+        """Stop the rendering threads (waiting up to 5 s each)."""
         self._stop.set()
         for th in getattr(self, "_threads", []):
             if th is not threading.current_thread():

@@ -373,11 +373,19 @@ class TrackerNode(FivesixNode):
             f"{PREDICTED_TOPIC} (horizon {p.prediction_horizon:g} s)")
 
     def now_ns(self) -> int:
+        """The node's clock now, in ns."""
         return self.get_clock().now().nanoseconds
 
 
     # ------------------------------------------------------------------ per cloud
     def on_cloud(self, msg: PointCloud2) -> None:
+        """A fused cloud: checked (frame, finite points, stamp after the previous) and handed to the tracking
+        worker; a restart of the input (stamps going back) resets the tracker first.
+
+        Raises:
+            MessageError: a cloud that cannot be read, in another frame, or not after the previous one
+                (dropped by the caller).
+        """
         cloud, nonfinite = msgs.cloud_to_points(msg, IN_TOPIC, frame_id=self.frame)
         stamp = msgs.header_ns(msg)
         if nonfinite:
@@ -476,6 +484,7 @@ class TrackerNode(FivesixNode):
         return time.monotonic() - since
 
     def check_person(self) -> None:
+        """Publish the person-lost outputs once no cloud came for ``person_timeout`` (timer)."""
         if not self.person or self.last_cloud_at is None or self._silent_s() <= self.p.person_timeout:
             return
         with self.lock:  # not between a frame's outputs
@@ -504,6 +513,7 @@ class TrackerNode(FivesixNode):
 
     # ------------------------------------------------------------------ diagnostics
     def publish_diagnostics(self) -> None:
+        """Publish the tracker's status and one per filter on ``/diagnostics`` (timer)."""
         with self.lock:
             lat, proc = self.window_latency, self.window_processing
             self.window_latency, self.window_processing = [], []
@@ -540,6 +550,7 @@ class TrackerNode(FivesixNode):
         self.pub_diag.publish(msgs.diagnostic_array(statuses, stamp))
 
     def stop(self) -> None:
+        """Stop the tracking worker thread."""
         self.worker.stop()
 
 
@@ -547,6 +558,7 @@ make_node = TrackerNode
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the tracker node (``argv``: the command line, ``--ros-args`` included); returns the exit code."""
     return run_node(TrackerNode, argv)
 
 

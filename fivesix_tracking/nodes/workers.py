@@ -18,6 +18,7 @@ class RateWindow:
         self.started = time.monotonic()
 
     def add(self, t: float | None = None) -> None:
+        """Count one event at ``t`` (monotonic s; default now)."""
         t = time.monotonic() if t is None else t
         self.times.append(t)
         self.count += 1
@@ -36,6 +37,7 @@ class RateWindow:
 
     @property
     def last(self) -> float | None:
+        """The time of the last event (monotonic s), ``None`` before the first."""
         return self.times[-1] if self.times else None
 
 
@@ -61,6 +63,8 @@ class LatestWorker:
         self._thread.start()
 
     def submit(self, item: Any) -> None:
+        """Hand ``item`` to the worker thread; an item still waiting is replaced (and counted in
+        ``replaced``)."""
         with self._cv:
             if self._pending:
                 self.replaced += 1

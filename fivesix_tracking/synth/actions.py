@@ -84,7 +84,8 @@ class Motion(ABC):
     duration: float
 
     @abstractmethod
-    def joints(self, t: float | np.ndarray) -> np.ndarray: ...
+    def joints(self, t: float | np.ndarray) -> np.ndarray:
+        """The nine joints (9, 3) at time ``t`` (s), or (T, 9, 3) for an array of times; station frame, m."""
 
     def bone_lengths(self) -> np.ndarray:
         """Median length of each bone of ``joints.BONES`` (m), over 101 samples."""
@@ -495,6 +496,7 @@ class ActionMotion(Motion):
 
     @property
     def key_labels(self) -> list[str]:
+        """The names of the key poses, one per entry of :attr:`key_times`."""
         return list(self._labels)
 
     def frame_times(self) -> np.ndarray:
@@ -502,6 +504,8 @@ class ActionMotion(Motion):
         return np.arange(self.n_frames) / self.fps
 
     def joints(self, t: float | np.ndarray) -> np.ndarray:
+        """The nine joints (9, 3) at time ``t`` (s, clamped to the duration), or (T, 9, 3) for an array: the
+        key poses' spline, the sway and, when walking, the gait; station frame, m."""
         scalar = np.ndim(t) == 0
         tt = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), 0.0, self.duration)
         pose = self._spline(tt)

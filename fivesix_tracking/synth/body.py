@@ -33,6 +33,7 @@ class Clothing:
 
     @staticmethod
     def surgical(rng: np.random.Generator) -> "Clothing":
+        """Gown and long sleeves, with random cloth phases and looseness drawn from ``rng``."""
         return Clothing(gown=True, long_sleeves=True, phases=tuple(rng.uniform(0, 2 * np.pi, 8)),
                         looseness=float(rng.uniform(0.85, 1.2)))
 

@@ -26,6 +26,8 @@ class DatasetError(ValueError):
 
 
 def sequence_seed(subject: int, action: int, seed: int = 0) -> int:
+    """The random seed of one sequence of the dataset: distinct for every (subject, action) of a dataset
+    ``seed``."""
     return 1000 * seed + 10 * subject + action
 
 
@@ -70,6 +72,8 @@ def sequence(subject: int | None = None, action: int | None = None, *, fps: floa
 
 
 def dataset(fps: float = 5.0, subjects=None, actions=None, seed: int = 0) -> list[Sequence]:
+    """The sequences of every subject and action given (default: all), at ``fps``, seeded by
+    :func:`sequence_seed`."""
     subjects = sorted(SUBJECTS) if subjects is None else list(subjects)
     actions = list(ACTIONS) if actions is None else list(actions)
     return [sequence(s, a, fps=fps, seed=sequence_seed(s, a, seed)) for s in subjects for a in actions]

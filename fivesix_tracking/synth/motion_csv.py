@@ -33,6 +33,8 @@ class CsvMotion(Motion):
         self.duration = float(self.times[-1])
 
     def joints(self, t: float | np.ndarray) -> np.ndarray:
+        """The nine joints (9, 3) at time ``t`` (s, clamped to the recording), or (T, 9, 3) for an array:
+        linear between the samples."""
         scalar = np.ndim(t) == 0
         tt = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), self.times[0], self.times[-1])
         k = np.clip(np.searchsorted(self.times, tt, side="right") - 1, 0, len(self.times) - 2)

@@ -34,6 +34,8 @@ def workcell_config(wc: Workcell) -> dict[str, dict]:
 
 
 def gt_row(f: WorkcellFrame) -> list:
+    """One row of ``groundtruth.csv`` (:data:`GT_COLUMNS`): the stamp (s), the joints (mm precision) and the
+    observed flags."""
     return [f"{f.stamp_ns * 1e-9:.6f}"] + [f"{x:.5f}" for x in f.joints.reshape(-1)] + [int(o) for o in f.observed]
 
 

@@ -27,6 +27,8 @@ def _label_vis(lab: np.ndarray) -> np.ndarray:
 
 
 def mosaic(depth: list[np.ndarray], colour: list[np.ndarray], labels: list[np.ndarray]) -> np.ndarray:
+    """One image of the cameras' views, a row per camera: the depth (colour-mapped), the colour and the
+    labels."""
     rows = []
     for d, c, lab in zip(depth, colour, labels):
         rows.append(np.hstack([_depth_vis(d), c, _label_vis(lab)]))

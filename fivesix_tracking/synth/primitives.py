@@ -32,6 +32,7 @@ class Primitive:
 
 
 def sphere(c, r, label, material) -> Primitive:
+    """A sphere of radius ``r`` around ``c``."""
     g = np.zeros(GEOM_SIZE)
     g[0:3] = c
     g[6] = r
@@ -39,6 +40,7 @@ def sphere(c, r, label, material) -> Primitive:
 
 
 def capsule(a, b, r, label, material) -> Primitive:
+    """A capsule of radius ``r`` from ``a`` to ``b``."""
     g = np.zeros(GEOM_SIZE)
     g[0:3] = a
     g[3:6] = b
@@ -60,10 +62,12 @@ def box(c, half, label, material, R=None) -> Primitive:
 
 
 def ellipsoid(c, radii, label, material, R=None) -> Primitive:
+    """An ellipsoid of semi-axes ``radii`` around ``c``, rotated by ``R`` (default: axis-aligned)."""
     return _oriented(ELLIPSOID, c, np.eye(3) if R is None else R, radii, label, material)
 
 
 def plane(point, normal, label, material) -> Primitive:
+    """The infinite plane through ``point`` with ``normal`` (normalised here)."""
     g = np.zeros(GEOM_SIZE)
     g[0:3] = point
     n = np.asarray(normal, dtype=np.float64)
@@ -84,6 +88,7 @@ class PackedScene:
 
     @staticmethod
     def concat(a: "PackedScene", b: "PackedScene") -> "PackedScene":
+        """The primitives of ``a`` followed by those of ``b``."""
         return PackedScene(
             np.concatenate([a.kind, b.kind]),
             np.concatenate([a.geom, b.geom]),
@@ -111,6 +116,7 @@ def _bounding_spheres(kind: np.ndarray, g: np.ndarray) -> np.ndarray:
 
 
 def pack(prims: list[Primitive]) -> PackedScene:
+    """The primitives as the arrays the raycaster reads, with their bounding spheres."""
     n = len(prims)
     kind = np.fromiter((p.kind for p in prims), dtype=np.int32, count=n)
     geom = np.array([p.geom for p in prims], dtype=np.float64).reshape(n, GEOM_SIZE)

@@ -270,6 +270,7 @@ class Hits:
         self.normal = np.zeros((height, width, 3), dtype=np.float32)
 
     def copy(self) -> "Hits":
+        """A deep copy of the buffers."""
         h = Hits.__new__(Hits)
         h.depth = self.depth.copy()
         h.prim = self.prim.copy()
@@ -294,4 +295,5 @@ def raycast_into(hits: Hits, scene_cam: PackedScene, fx: float, fy: float, cx: f
 
 
 def raycast(scene_cam: PackedScene, fx, fy, cx, cy, width: int, height: int) -> Hits:
+    """Cast ``scene_cam`` (in the camera frame) into fresh buffers of ``height`` x ``width``."""
     return raycast_into(Hits(height, width), scene_cam, fx, fy, cx, cy)

@@ -41,6 +41,7 @@ class SimCamera:
 
     @property
     def T_cam_world(self) -> np.ndarray:
+        """The 4x4 workcell -> camera transform."""
         return invert(self.T_world_cam)
 
 
@@ -64,6 +65,7 @@ def _intrinsics(calib: KinectCalib, override: dict | None = None) -> Intrinsics:
 
 
 def default_rig() -> list[SimCamera]:
+    """The thesis's four Kinects (:data:`DEFAULT_RIG`) with their calibration files."""
     return [
         SimCamera(name, serial, look_at(pos, tgt), _intrinsics(load(serial)), load(serial), near)
         for name, serial, pos, tgt, near in DEFAULT_RIG

@@ -24,6 +24,8 @@ TABLE_Y = (-1.0, 1.0)
 
 
 def static_primitives() -> list[Primitive]:
+    """The workcell that does not move: floor, walls, the draped table with the covered mannequin, the
+    cupboard, the robot's base."""
     p: list[Primitive] = []
     p.append(plane((0, 0, 0), (0, 0, 1), L.FLOOR, INDEX["floor"]))
     p.append(box((-0.80, 0.0, 1.4), (0.05, 1.8, 1.4), L.WALL, INDEX["wall"]))
@@ -57,6 +59,7 @@ class ToolState:
 
 
 def initial_tools(rng: np.random.Generator, n: int = 5) -> ToolState:
+    """``n`` tools at random places on the table."""
     c = np.column_stack([rng.uniform(0.40, 0.80, n), rng.uniform(-0.9, 0.9, n), np.zeros(n)])
     sizes = np.column_stack([rng.uniform(0.05, 0.11, n), rng.uniform(0.008, 0.02, n), rng.uniform(0.006, 0.015, n)])
     c[:, 2] = TABLE_TOP + sizes[:, 2]
@@ -64,6 +67,7 @@ def initial_tools(rng: np.random.Generator, n: int = 5) -> ToolState:
 
 
 def step_tools(s: ToolState, rng: np.random.Generator, dt: float) -> ToolState:
+    """The tools ``dt`` s later: a small random walk, now and then one picked up and put elsewhere."""
     c = s.centres.copy()
     yaw = s.yaws + rng.normal(0, 0.05, len(c)) * np.sqrt(dt * 5)
     c[:, :2] += rng.normal(0, 0.004, (len(c), 2)) * np.sqrt(dt * 5)
@@ -76,6 +80,7 @@ def step_tools(s: ToolState, rng: np.random.Generator, dt: float) -> ToolState:
 
 
 def tool_primitives(s: ToolState) -> list[Primitive]:
+    """A box per tool."""
     out = []
     for c, yaw, half in zip(s.centres, s.yaws, s.sizes):
         cy, sy = np.cos(yaw), np.sin(yaw)

@@ -43,6 +43,7 @@ class DepthModel:
 
 
 def unit_rays(intr: Intrinsics) -> np.ndarray:
+    """Each pixel's unit ray (H, W, 3) in the camera frame."""
     d = intr.ray_directions()
     return d / np.linalg.norm(d, axis=2, keepdims=True)
 
@@ -135,6 +136,7 @@ class Lighting:
 
     @staticmethod
     def random(rng: np.random.Generator) -> "Lighting":
+        """A lighting drawn from ``rng``: light direction, white balance, exposure, ambient."""
         return Lighting(
             light_dir=(float(rng.uniform(-0.3, 0.3)), float(rng.uniform(-0.3, 0.3)), -1.0),
             white_balance=tuple(float(x) for x in rng.uniform(0.9, 1.1, 3)),

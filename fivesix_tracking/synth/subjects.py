@@ -69,6 +69,7 @@ class Subject:
         return CHEST_FRACTION * self.height
 
     def neck_height(self) -> float:
+        """Height of the neck joint."""
         return NECK_FRACTION * self.height
 
     def head_height(self) -> float:
@@ -76,6 +77,7 @@ class Subject:
         return self.neck_height() + self.neck_length
 
     def shoulder_height(self) -> float:
+        """Height of the shoulder joints."""
         return self.neck_height() - SHOULDER_BELOW_NECK
 
     def hip_height(self) -> float:

@@ -50,6 +50,7 @@ class FrameTimes:
 
 
 def make_clocks(n: int, rng: np.random.Generator, model: TimingModel = TimingModel()) -> list[CameraClock]:
+    """One clock per camera: a random offset, 30 Hz phase and colour lag."""
     lo, hi = model.colour_lag
     return [
         CameraClock(
@@ -67,6 +68,7 @@ def _ns(t: float) -> int:
 
 def frame_times(i: int, fps: float, clock: CameraClock, rng: np.random.Generator,
                 model: TimingModel = TimingModel()) -> FrameTimes:
+    """The capture, stamp and receive times of frame ``i`` of one camera (each stream's None when dropped)."""
     tick = i / fps
     # next frame of this sensor's 30 Hz grid at or after the tick
     k = np.ceil((tick - clock.phase) / SENSOR_PERIOD - 1e-9)
