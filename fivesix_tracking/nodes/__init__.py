@@ -5,8 +5,14 @@ Modules:
 * :mod:`.msgs` - the only place converting numpy <-> rclpy messages (images, camera_info,
   clouds, stamps, ground truth); bad input raises :class:`~.msgs.MessageError` naming the topic;
 * :mod:`.qos` - sensor-data QoS for ``/kinect2_*/sd/*``, reliable for our outputs;
+* :mod:`.markers` - the tracker's ``visualization_msgs/Marker`` s (envelope, joints, body);
 * :mod:`.runtime` - process set-up and the entry helper :func:`~.runtime.run_node`, the node
-  base :class:`~.runtime.FivesixNode`, typed parameters :class:`~.runtime.Param`;
+  base :class:`~.runtime.FivesixNode`, typed parameters :class:`~.runtime.Param`, the check of
+  unknown parameters :func:`~.runtime.reject_unknown_parameters`;
+* :mod:`.workers` - the newest-item worker thread and the rate window every node uses;
+* :mod:`.segmenter_node`, :mod:`.fusion_node`, :mod:`.tracker_node`: the pipeline's nodes, each
+  around one shared core step (:class:`~fivesix_tracking.detection.camera_stage.CameraStage`,
+  :class:`~fivesix_tracking.set_fusion.SetFusion`, the tracker), as the offline pipeline;
 * :mod:`.player_node` (``player``), :mod:`.synthetic_workcell_node` (``synthetic_workcell``):
   the two sources.
 
