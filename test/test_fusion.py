@@ -182,6 +182,8 @@ def test_dense_knn_kernel_equals_the_hashed_one(pts, k, cell, max_search):
     if len(pts) > 1:
         d = np.sqrt(((pts[:, None, :] - pts[None, :, :]) ** 2).sum(-1))
         np.fill_diagonal(d, np.inf)
+        # fewer than k other points: the kernel counts each missing neighbour at the search's cap
+        d = np.hstack([d, np.full((len(pts), k), np.inf)])
         ref = np.minimum(np.sort(d, axis=1)[:, :k], shells * cell).mean(axis=1)
         np.testing.assert_allclose(dense, ref, rtol=1e-5, atol=1e-7)
 
