@@ -259,10 +259,16 @@ tracker:
     envelope_body_margin: 0.04        # m past the bone's radius: the loose sleeve, the glove
     envelope_hand_length: 0.12        # m: the forearm's capsule goes on past the wrist (the hand)
     envelope_missing: reach           # a missing elbow / wrist: reach (a sphere of all the limb can reach) or drop
-    max_latency: 2.0                  # a latency beyond this (s) is clamped, with a warning (stamps off this clock)
+    max_latency: 2.0                  # data older than this (s) dropped on arrival; an output this old: envelope invalid
+    max_future: 0.5                   # a cloud stamped more than this (s) ahead of the node's clock is dropped
     joint_radius: 0.04                # radius of the joint spheres (m)
     min_person_points: 50             # fewer fused points: nobody there (all joints missing)
-    person_timeout: 1.0               # no fused cloud for this long (s): the person is lost
+    # The fail-safe contract (tracker_node's docstring, fivesix_tracking/failsafe.py): a status at least
+    # status_rate times a second, stale / lost input widens the last envelope, never clears it.
+    stale_after: 0.5                  # newest output older than this (s): stale, the envelope republished grown
+    input_timeout: 1.0                # no usable fused cloud for this long (s): input lost, the envelope invalid
+    status_rate: 10.0                 # Hz: the heartbeat on /fivesix/status
+    expected_input_publishers: [fusion]   # any other node publishing /fivesix/person/points is an error
     collision_objects: true           # /collision_object (moveit_msgs/CollisionObject) when moveit_msgs imports
     collision_prefix: fivesix_person_ # collision object ids: <prefix>right_upper_arm, ..., torso, head
     diagnostics_period: 1.0           # s between /diagnostics messages

@@ -43,6 +43,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Iterable, Sequence
 
+from .stamp_restart import StampRestart
+
 NS = 1_000_000_000
 
 
@@ -153,7 +155,7 @@ class FailSafe:
             return Admission.FROM_FUTURE
         last = self.last_stamp_ns
         if last is not None and stamp_ns <= last:
-            if stamp_ns < last - int(c.restart_s * NS):
+            if StampRestart(int(c.restart_s * NS)).went_back(last, stamp_ns):
                 self.counters.restarts += 1
                 self.last_stamp_ns = stamp_ns
                 return Admission.RESTART

@@ -67,8 +67,11 @@ def statuses(arr: DiagnosticArray) -> dict[str, dict[str, str]]:
     return {st.name: msgs.diagnostic_values(st) for st in arr.status}
 
 
-def status_json(store: list, node: str) -> list[dict]:
-    return [d for d in (json.loads(m.data) for m in store) if d.get("node") == node]
+def status_json(store: list, node: str, heartbeats: bool = False) -> list[dict]:
+    """The JSON statuses of ``node``: one per output; the tracker's heartbeats (sent while no
+    output goes out) only with ``heartbeats`` or when they announce an event."""
+    return [d for d in (json.loads(m.data) for m in store)
+            if d.get("node") == node and (heartbeats or not d.get("heartbeat") or d.get("event"))]
 
 
 def with_fields(msg: PointCloud2, **changes) -> PointCloud2:
@@ -134,7 +137,9 @@ class Rig:
                 *common, "-r", f"{FUSED}:={FUSION_OUT}", "-p", "fusion:camera_timeout:=60.0",
                 "-p", "fusion:log_throttle:=0.0", "-p", "fusion:diagnostics_period:=0.2"], workdir, "fusion"),
             "tracker": NodeProcess.module(NODES + "tracker_node", [
-                *common, "-p", "tracker:person_timeout:=60.0", "-p", "tracker:log_throttle:=0.0",
+                *common, "-p", "tracker:input_timeout:=60.0", "-p", "tracker:log_throttle:=0.0",
+                # the rig's stamps run ahead of the clock a frame a message: no fail-safe age limit here
+                "-p", "tracker:max_future:=1000.0",
                 "-p", "tracker:diagnostics_period:=0.2"], workdir, "tracker"),
         })
 

@@ -81,8 +81,11 @@ def statuses(arr: DiagnosticArray) -> dict[str, dict[str, str]]:
             for st in arr.status}
 
 
-def status_json(store: list, node: str) -> list[dict]:
-    return [d for d in (json.loads(m.data) for m in store) if d.get("node") == node]
+def status_json(store: list, node: str, heartbeats: bool = False) -> list[dict]:
+    """The JSON statuses of ``node``: one per output; the tracker's heartbeats (sent while no
+    output goes out) only with ``heartbeats`` or when they announce an event."""
+    return [d for d in (json.loads(m.data) for m in store)
+            if d.get("node") == node and (heartbeats or not d.get("heartbeat") or d.get("event"))]
 
 
 # ------------------------------------------------------------------------------ start-up errors
@@ -158,12 +161,26 @@ def arm_cloud(joints: np.ndarray, bones, per_bone: int = 1500, seed: int = 0) ->
     return np.concatenate(pts).astype(np.float32)
 
 
+def n_stamps(arrays: list) -> int:
+    """Marker arrays of distinct stamps: a frame's own (a stale envelope is republished grown,
+    with the stamp of its data)."""
+    return len({msgs.header_ns(a.markers[0]) for a in arrays if a.markers})
+
+
+def first_per_stamp(arrays: list) -> list:
+    """Each stamp's first marker array, in order (the frame's own, not a republished one)."""
+    out: dict[int, object] = {}
+    for a in arrays:
+        if a.markers:
+            out.setdefault(msgs.header_ns(a.markers[0]), a)
+    return list(out.values())
+
+
 def test_tracker_node_marks_missing_joints(tmp_path):
     tr = params_doc()["tracker"]["ros__parameters"]
     body = body_config_from_dict({"joints": tr["body"]})
     start = build_tracker(body, make_config("seed")).step(np.zeros((0, 3), np.float32)).hypothesis  # start pose
     right = [b for b in ARM_BONES if b[0].startswith("right")]
-    base = time.time_ns()  # on this machine's clock: the latency is real
     frames = [arm_cloud(start, ARM_BONES, seed=k) for k in range(3)] + [arm_cloud(start, right, seed=9),
                                                                       np.zeros((0, 3), np.float32)]
     with Probe() as probe:
@@ -177,13 +194,16 @@ def test_tracker_node_marks_missing_joints(tmp_path):
             probe.spin_until(lambda: pub.get_subscription_count() > 0 and all(
                 s.get_publisher_count() > 0 for s in probe.subs.values()), DEADLINE, "the tracker to match",
                 also=lambda: node.poll() is None or pytest.fail(node.stderr))
+            sent = []  # each cloud stamped as it goes out, on this clock (older or future clouds are dropped)
             for k, cloud in enumerate(frames):
-                pub.publish(msgs.xyz_to_cloud(cloud, base + k * 200_000_000, "workcell"))
-                probe.spin_until(lambda: len(joints) == k + 1 and len(cyl) == k + 1 and len(pred) == k + 1
+                sent.append(time.time_ns())
+                pub.publish(msgs.xyz_to_cloud(cloud, sent[-1], "workcell"))
+                probe.spin_until(lambda: len(joints) == k + 1 and n_stamps(cyl) == k + 1 and n_stamps(pred) == k + 1
                                  and len(status_json(status, "tracker")) == k + 1, DEADLINE, f"output of cloud {k}")
             # a cloud in another frame is dropped with one line, the node goes on
-            pub.publish(msgs.xyz_to_cloud(frames[0], base + 10**9, "kinect2_1_ir_optical_frame"))
-            pub.publish(msgs.xyz_to_cloud(frames[0], base + 2 * 10**9, "workcell"))
+            pub.publish(msgs.xyz_to_cloud(frames[0], time.time_ns(), "kinect2_1_ir_optical_frame"))
+            sent.append(time.time_ns())
+            pub.publish(msgs.xyz_to_cloud(frames[0], sent[-1], "workcell"))
             probe.spin_until(lambda: len(joints) == len(frames) + 1, DEADLINE, "output after a bad cloud")
             assert node.poll() is None
         finally:
@@ -192,8 +212,9 @@ def test_tracker_node_marks_missing_joints(tmp_path):
     assert "dropped a message" in node.stderr and "expected 'workcell'" in node.stderr
 
     st = status_json(status, "tracker")
+    cyl, pred = first_per_stamp(cyl), first_per_stamp(pred)
     for k, (pa, ma, pm, s) in enumerate(zip(joints, cyl, pred, st)):
-        stamp = base + k * 200_000_000 if k < len(frames) else base + 2 * 10**9
+        stamp = sent[k]
         assert msgs.header_ns(pa) == stamp == s["stamp_ns"] and pa.header.frame_id == "workcell"
         assert all(msgs.header_ns(m) == stamp for m in ma.markers + pm.markers)
         j = msgs.pose_array_to_joints(pa)
@@ -305,7 +326,6 @@ def test_tracker_node_default_profile_needs_no_body(tmp_path):
     params = tmp_path / "no_body.yaml"
     params.write_text(yaml.safe_dump(doc))
     start = build_tracker(body, make_config("seed")).step(np.zeros((0, 3), np.float32)).hypothesis
-    base = time.time_ns()
     with Probe() as probe:
         joints = probe.subscribe("/fivesix/joints", PoseArray)
         status = probe.subscribe("/fivesix/status", String)
@@ -315,8 +335,10 @@ def test_tracker_node_default_profile_needs_no_body(tmp_path):
             probe.spin_until(lambda: pub.get_subscription_count() > 0 and all(
                 s.get_publisher_count() > 0 for s in probe.subs.values()), DEADLINE, "the tracker to match",
                 also=lambda: node.poll() is None or pytest.fail(node.stderr))
+            sent = []  # each cloud stamped as it goes out, on this clock (older or future clouds are dropped)
             for k in range(4):
-                pub.publish(msgs.xyz_to_cloud(arm_cloud(start, ARM_BONES, seed=k), base + k * 200_000_000, "workcell"))
+                sent.append(time.time_ns())
+                pub.publish(msgs.xyz_to_cloud(arm_cloud(start, ARM_BONES, seed=k), sent[-1], "workcell"))
                 probe.spin_until(lambda: len(joints) == k + 1 and len(status_json(status, "tracker")) == k + 1,
                                  DEADLINE, f"output of cloud {k}")
         finally:
@@ -324,7 +346,7 @@ def test_tracker_node_default_profile_needs_no_body(tmp_path):
     assert code == 0 and "Traceback" not in node.stderr, node.stderr
     assert "body estimated from the cloud" in node.stderr
     st = status_json(status, "tracker")
-    assert [s["stamp_ns"] for s in st] == [base + k * 200_000_000 for k in range(4)]
+    assert [s["stamp_ns"] for s in st] == sent
     assert all(s["profile"] == "default" for s in st)
 
 
@@ -546,7 +568,9 @@ def test_joints_and_cylinders(graph):
     g = graph
     fused = {msgs.header_ns(m) for m in g.fused}
     status = {s["stamp_ns"]: s for s in status_json(g.status, "tracker")}
-    cyl = {msgs.header_ns(m.markers[0]): m for m in g.cyl}
+    cyl = {}
+    for m in g.cyl:  # the frame's own array (a stale envelope is republished grown, with its stamp)
+        cyl.setdefault(msgs.header_ns(m.markers[0]), m)
     body = params_doc()["tracker"]["ros__parameters"]["body"]
     errors = []
     joints = list(g.joints)
@@ -557,7 +581,7 @@ def test_joints_and_cylinders(graph):
             assert k >= len(joints) - 2
             continue
         s = status[stamp]
-        if s.get("event") == "person_lost":  # no cloud for person_timeout (e.g. while starting)
+        if s.get("event") == "input_lost":  # no cloud for input_timeout (e.g. while starting)
             assert np.isnan(j).all() and stamp > max(st for st in fused if st < stamp)
             continue
         assert stamp in fused and pa.header.frame_id == "workcell"  # the input's stamp, never now()

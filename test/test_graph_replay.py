@@ -164,7 +164,11 @@ class LiveRun:
         self.workdir = workdir
         self.rate = rate
         self.params = gm.bag_params_file(seq_dir, workdir / "params.yaml",
-                                         overrides={"fusion": {"camera_timeout": 60.0}})
+                                         overrides={"fusion": {"camera_timeout": 60.0},
+                                                    # the bag's own stamps on today's clock (no sim time): the
+                                                    # fail-safe's age limit off, this test compares the joints
+                                                    "tracker": {"max_latency": 1.0e9, "stale_after": 1.0e9,
+                                                                "input_timeout": 60.0}})
         self.env = graph_env(workdir / "ros_log")
         self.procs: dict[str, NodeProcess] = {}
         self.probe = Probe(name="replay_probe")
@@ -285,10 +289,11 @@ def run_live(seq_dir: Path, workdir: Path, data, rate: float) -> dict:
     for name, proc in run.procs.items():
         assert codes[name] == 0, (name, proc.stderr[-3000:])
         assert "Traceback" not in proc.stderr, (name, proc.stderr[-3000:])
-    status = [d for d in (json.loads(m.data) for m in run.status) if real(int(d.get("stamp_ns", 0)))]
+    status = [d for d in (json.loads(m.data) for m in run.status) if real(int(d.get("stamp_ns") or 0))]
     return {"rate": rate, "offset": offset, "warm_ups": run.warm_ups, "baseline": baseline, "diag": final,
             "dropped": drops_between(final, baseline), "status": status,
-            "tracker_status": {int(s["stamp_ns"]): s for s in status if s.get("node") == "tracker" and "event" not in s},
+            "tracker_status": {int(s["stamp_ns"]): s for s in status
+                               if s.get("node") == "tracker" and "event" not in s and not s.get("heartbeat")},
             "joints": {msgs.header_ns(m): msgs.pose_array_to_joints(m) for m in run.joints if real(msgs.header_ns(m))},
             "fused": {msgs.header_ns(m): msgs.cloud_to_xyz(m).reshape(-1, 3) for m in run.fused
                       if real(msgs.header_ns(m))},

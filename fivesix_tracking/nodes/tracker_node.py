@@ -38,17 +38,34 @@ orientation); it is never dropped (the array always has nine poses) nor frozen a
 
 (``JointState`` was not used: its positions are joint angles, not points; a ``MarkerArray`` alone
 cannot say "missing" except by a DELETE, which is an instruction to a viewer, not data.)
-With fewer than ``min_person_points`` points in the fused cloud nobody is there: all nine joints
-are missing (the fixed torso is not seen either), ``person`` is false, and the markers and
-collision objects are removed; the same after ``person_timeout`` s without any cloud (then
-stamped with the last cloud's stamp plus the silence, and ``"event": "person_lost"`` in the
-status).
+With fewer than ``min_person_points`` points in a fresh fused cloud nobody is there: all nine
+joints are missing (the fixed torso is not seen either), ``person`` is false, and the markers and
+collision objects are removed. Only that clears the envelope: "no input" is not "nobody there".
+
+The fail-safe contract (issue 15; :mod:`~fivesix_tracking.failsafe` holds the state machine):
+every status carries ``seq`` (counting), ``state`` (``starting``, ``tracking``, ``unsure``,
+``no_person``, ``stale``, ``input_lost``), ``level`` (ok / warn / error), ``envelope_valid``,
+``data_age_s`` (the newest output's data on this node's clock) and ``input_silent_s``. The status
+goes out at least ``status_rate`` times a second, also while no cloud arrives (``"heartbeat":
+true``, stamped with the newest data's stamp). A cloud older than ``max_latency`` on arrival (a
+link replaying queued data, a bag on another clock) or more than ``max_future`` ahead is dropped
+and counted (``dropped_too_old``, ``dropped_from_future``), never tracked as current, and a stamp
+going back with such data is no restart. The newest output older than ``stale_after``: ``stale``,
+the last envelope republished (``/fivesix/arm_cylinders``, ``_predicted``, collision objects)
+grown by ``max_speed`` x its age; no usable cloud for ``input_timeout`` s, or the newest data older
+than ``max_latency``: ``input_lost`` (one ERROR line, the joints published as missing once, the
+envelope kept and growing, ``envelope_valid`` false). A tracker result with ``unsure`` joints
+(tracked but not trusted; their sigma, so their envelope, is widened) is ``unsure``. Any node but
+``expected_input_publishers`` publishing the fused cloud, or another node publishing this node's
+outputs (the ROS graph API, checked every second), is an error: named in the log, the status
+(``unexpected_publishers``) and diagnostics, the envelope invalid while it lasts. A consumer
+treats a missing status or ``envelope_valid: false`` as "keep away everywhere".
 
 The protective envelope (issue 6, :mod:`~fivesix_tracking.tracker.envelope`, where all its
 geometry is): capsules around the arms that the real arm stays inside, built once a frame by
 :func:`~fivesix_tracking.tracker.envelope.envelopes` with the latency measured for that very
-frame (``now - stamp`` just before publishing; outside [0, ``max_latency``] it is clamped with a
-warning: the stamps are then not on this node's clock). *current*: per tracked bone a capsule of
+frame (``now - stamp`` just before publishing; beyond ``max_latency`` the geometry stops at it and
+the envelope is marked invalid, with a warning). *current*: per tracked bone a capsule of
 radius ``r_bone + envelope_body_margin + envelope_k_sigma * sigma + max_speed * latency`` (sigma
 the tracker's joint uncertainty, 0 for a tracker that gives none: the seed), the forearm continued
 ``envelope_hand_length`` past the wrist; *predicted*: from the tracker's own motion estimate
@@ -121,7 +138,8 @@ in the params file: required (both profiles build on the subject's fixed torso);
 (``seed`` | ``default``) and every other field of :class:`~fivesix_tracking.tracker.TrackerConfig`
 under its own name (defaults: the profile's); ``prediction_horizon`` (s), ``max_speed`` (m/s), ``max_latency`` (s),
 ``envelope_k_sigma``, ``envelope_body_margin`` (m), ``envelope_hand_length`` (m), ``envelope_missing``
-(``reach`` | ``drop``), ``joint_radius`` (m), ``min_person_points``, ``person_timeout`` (s), ``collision_objects``,
+(``reach`` | ``drop``), ``joint_radius`` (m), ``min_person_points``, ``max_future``, ``stale_after``,
+``input_timeout`` (s), ``status_rate`` (Hz), ``expected_input_publishers``, ``collision_objects``,
 ``collision_prefix``, ``diagnostics_period`` (s), ``log_throttle`` (s); ``workcell_frame`` from
 the ``/**`` block. With the params file, a command-line value must name the node to beat the
 file's ``tracker:`` block: ``--ros-args --params-file config/workcell.yaml -p
@@ -148,13 +166,15 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from ..collision_scene import CollisionScene, Shape, collision_shapes
+from ..failsafe import LEVEL, Admission, FailSafe, FailSafeConfig, FailSafeConfigError, State, grown
+from ..topic_guard import TopicGuard
 from ..joints import JOINT_NAMES, N_JOINTS, TRACKED_JOINTS
 from ..tracker.envelope import MISSING, EnvelopeConfig, envelopes, mean_radius, prediction_margin
 from . import msgs
 from .markers import RGBA_PREDICTED, result_markers
 from .qos import RELIABLE_QOS
 from ..warm_up import warm_up_tracker
-from ..stamp_restart import StampRestart
+from ..stamp_restart import RESTART_NS, StampRestart
 from .runtime import (FivesixNode, Param, ParameterError, drop_bad_messages, reject_unknown_parameters, run_node,
                       warm_up_kernels)
 from .workers import LatestWorker, RateWindow
@@ -181,7 +201,7 @@ PARAMS = (
           check=lambda v: 0 <= v <= 10, expected="seconds in [0, 10]"),
     Param("max_speed", 1.6, "hand speed the envelope grows by over the latency and, without a prediction, the "
           "horizon (m/s; ISO 13855)",
-          check=lambda v: 0 <= v <= 20, expected="m/s in [0, 20]"),
+          check=lambda v: 0 < v <= 20, expected="m/s in (0, 20] (zero leaves no margin for the latency)"),
     Param("envelope_k_sigma", 3.0, "the envelope holds this many of the tracker's joint sigmas (per axis)",
           check=lambda v: 0 <= v <= 10, expected="a number in [0, 10]"),
     Param("envelope_body_margin", 0.04, "the envelope's margin beyond the tracked bone's radius: sleeve, glove (m)",
@@ -191,14 +211,24 @@ PARAMS = (
     Param("envelope_missing", "reach", "a missing elbow or wrist: reach (a sphere of what the limb can reach "
           "around its parent joint) or drop (the limb left out)", check=lambda v: v in MISSING,
           expected=" or ".join(MISSING)),
-    Param("max_latency", 2.0, "latency above this (s) is taken as this for the prediction, with a warning "
-          "(stamps not on this clock: a bag without use_sim_time?)", check=lambda v: v > 0, expected="seconds > 0"),
+    Param("max_latency", 2.0, "data older than this (s) is dropped on arrival (counted, never tracked as "
+          "current), and an output this old is published with the envelope marked invalid",
+          check=lambda v: v > 0, expected="seconds > 0"),
+    Param("max_future", 0.5, "a cloud stamped more than this (s) ahead of the node's clock is dropped",
+          check=lambda v: v >= 0, expected="seconds >= 0"),
+    Param("stale_after", 0.5, "the newest output older than this (s): stale, the last envelope republished grown "
+          "by max_speed x its age", check=lambda v: v > 0, expected="seconds > 0"),
+    Param("status_rate", 10.0, "heartbeat: /fivesix/status at least this often (Hz), also while no data arrive",
+          check=lambda v: 0 < v <= 100, expected="Hz in (0, 100]"),
+    Param("expected_input_publishers", ["fusion"], "the only nodes that may publish the fused cloud (any other "
+          "is reported as an error and the envelope marked invalid; empty: not checked)",
+          type=Parameter.Type.STRING_ARRAY),
     Param("joint_radius", 0.04, "radius of the joint SPHERE markers (m)",
           check=lambda v: v > 0, expected="metres > 0"),
     Param("min_person_points", 50, "fewer fused points: nobody there, every joint missing",
           check=lambda v: v >= 0, expected="an integer >= 0"),
-    Param("person_timeout", 1.0, "no fused cloud for this long (wall s): the person is lost",
-          check=lambda v: v > 0, expected="seconds > 0"),
+    Param("input_timeout", 1.0, "no fused cloud for this long (wall s): input lost (the last envelope kept, "
+          "growing, marked invalid; never cleared)", check=lambda v: v > 0, expected="seconds > 0"),
     Param("collision_objects", True, "publish moveit_msgs/CollisionObject on /collision_object "
           "(when moveit_msgs imports)"),
     Param("collision_prefix", "fivesix_person_", "id prefix of the collision objects",
@@ -346,8 +376,18 @@ class TrackerNode(FivesixNode):
                 self.pub_collision = self.create_publisher(CollisionObject, COLLISION_TOPIC, RELIABLE_QOS)
             else:
                 self.get_logger().info("moveit_msgs does not import: no /collision_object")
+        try:
+            self.failsafe = FailSafe(FailSafeConfig(
+                max_age=p.max_latency, max_future=p.max_future, stale_after=min(p.stale_after, p.max_latency),
+                input_timeout=p.input_timeout, restart_s=RESTART_NS / 1e9, max_speed=p.max_speed))
+        except FailSafeConfigError as exc:
+            raise ParameterError(f"fail-safe settings: {exc}") from None
+        self.topic_guards = [TopicGuard(IN_TOPIC, p.expected_input_publishers)] if p.expected_input_publishers else []
+        self.topic_guards += [TopicGuard(t, [self.get_name()]) for t in (JOINTS_TOPIC, CYLINDERS_TOPIC, STATUS_TOPIC)]
+        self.spoofed: list[str] = []  # the guards' complaints, newest check
+        self.last_envelope: tuple | None = None  # what the heartbeat grows: (current, torso, head, stamp, latency)
+        self.lost_announced = False
         self.last_stamp_ns: int | None = None
-        self.restart = StampRestart()
         self.last_cloud_at: float | None = None  # monotonic
         self.last_output_at: float | None = None  # monotonic, the last frame published
         self.last_result: Any = None  # the last TrackResult
@@ -364,8 +404,9 @@ class TrackerNode(FivesixNode):
 
         self.callback = drop_bad_messages(self, IN_TOPIC, self.on_cloud, p.log_throttle)
         self.create_subscription(PointCloud2, IN_TOPIC, self.callback, RELIABLE_QOS)
-        self.create_timer(min(0.1, p.person_timeout / 4), self.check_person)
+        self.create_timer(1.0 / p.status_rate, self.heartbeat)
         self.create_timer(p.diagnostics_period, self.publish_diagnostics)
+        self.create_timer(1.0, self.check_publishers)
         self.get_logger().info(
             f"profile {self.config.profile}, {self.config.particles} particles a filter, body "
             f"{(p.body_config or 'from the body.* parameters') if self.body is not None else 'estimated from the cloud'}"
@@ -382,6 +423,9 @@ class TrackerNode(FivesixNode):
         """A fused cloud: checked (frame, finite points, stamp after the previous) and handed to the tracking
         worker; a restart of the input (stamps going back) resets the tracker first.
 
+        A cloud older than ``max_latency`` (or from the future) is dropped and counted here
+        (:class:`~fivesix_tracking.failsafe.FailSafe`), never tracked as current.
+
         Raises:
             MessageError: a cloud that cannot be read, in another frame, or not after the previous one
                 (dropped by the caller).
@@ -393,15 +437,23 @@ class TrackerNode(FivesixNode):
             self.get_logger().warning(
                 f"{IN_TOPIC}: {nonfinite} of {nonfinite + len(cloud)} points NaN or inf, left out "
                 f"({self.nonfinite_points} so far)", throttle_duration_sec=self.p.log_throttle)
-        reset = False
-        if self.last_stamp_ns is not None:
-            back = self.restart.went_back(self.last_stamp_ns, stamp)
-            if back:
-                self.get_logger().info(f"{IN_TOPIC}: {StampRestart.text(back)}: tracker reset")
-                reset = True
-            elif stamp <= self.last_stamp_ns:
-                self.out_of_order += 1
-                raise msgs.MessageError(f"{IN_TOPIC}: stamp {stamp} ns is not after the previous {self.last_stamp_ns} ns")
+        now = self.now_ns()
+        last = self.last_stamp_ns
+        admission = self.failsafe.admit(stamp, now, time.monotonic())
+        if admission in (Admission.TOO_OLD, Admission.FROM_FUTURE):
+            c = self.failsafe.counters
+            self.get_logger().warning(
+                f"{IN_TOPIC}: a cloud {(now - stamp) / 1e9:.3f} s old on this node's clock, outside "
+                f"[-{self.p.max_future:g}, {self.p.max_latency:g} s]: dropped, never tracked as current "
+                f"({c.too_old} too old, {c.from_future} from the future so far; replayed data, or stamps not on this "
+                "clock: a bag without use_sim_time?)", throttle_duration_sec=self.p.log_throttle or None)
+            return
+        if admission is Admission.OUT_OF_ORDER:
+            self.out_of_order += 1
+            raise msgs.MessageError(f"{IN_TOPIC}: stamp {stamp} ns is not after the previous {last} ns")
+        reset = admission is Admission.RESTART
+        if reset:
+            self.get_logger().info(f"{IN_TOPIC}: {StampRestart.text(last - stamp)}: tracker reset")
         self.last_stamp_ns = stamp
         self.last_cloud_at = time.monotonic()
         self.worker.submit((stamp, cloud, reset, time.perf_counter()))
@@ -429,13 +481,14 @@ class TrackerNode(FivesixNode):
 
         self.pub_joints.publish(msgs.joints_to_pose_array(joints, stamp, frame, JOINTS_TOPIC))
         latency_s = (self.now_ns() - stamp) / 1e9
-        if not 0 <= latency_s <= self.p.max_latency:
+        if latency_s > self.p.max_latency:
+            # the data aged beyond the cap while being tracked: the geometry stops at the cap, and
+            # the status says the envelope is not valid (never a shrunk envelope passed as current)
             self.get_logger().warning(
-                f"{IN_TOPIC}: latency {latency_s:.3f} s outside [0, max_latency = {self.p.max_latency:g} s]: the "
-                "graph is behind (starting?) or the stamps are not on this node's clock (a bag without "
-                "use_sim_time?); the envelope uses "
-                f"{min(max(latency_s, 0.0), self.p.max_latency):g} s", throttle_duration_sec=self.p.log_throttle or None)
-            latency_s = min(max(latency_s, 0.0), self.p.max_latency)
+                f"{IN_TOPIC}: output {latency_s:.3f} s after its cloud's stamp, beyond max_latency = "
+                f"{self.p.max_latency:g} s: published with the envelope marked invalid",
+                throttle_duration_sec=self.p.log_throttle or None)
+        latency_s = min(max(latency_s, 0.0), self.p.max_latency)
         env = envelopes(r, latency_s, self.p.prediction_horizon, self.envelope)
         current, predicted = (env.current, env.predicted) if person else ((), ())
         margin = prediction_margin(self.p.max_speed, env.horizon_s, latency_s)
@@ -448,7 +501,13 @@ class TrackerNode(FivesixNode):
         if self.pub_collision is not None:
             self._publish_collision(collision_shapes(current, r.shapes.torso, r.shapes.head) if person else [], stamp)
         processing_ms = 1000.0 * (time.perf_counter() - t0)
-        latency_ms = (self.now_ns() - stamp) / 1e6
+        now_ns = self.now_ns()
+        latency_ms = (now_ns - stamp) / 1e6
+        unsure = getattr(r, "unsure", None)  # joints the tracker reports but does not trust
+        self.failsafe.output(stamp, person, trusted=unsure is None or not bool(np.any(np.asarray(unsure) & present)))
+        self.last_envelope = ((tuple(current), tuple(predicted), r.shapes.torso, r.shapes.head, stamp, latency_s, margin)
+                              if person else None)
+        self.lost_announced = False
         self.last = {
             "node": NODE_NAME, "stamp_ns": stamp, "frame": int(r.frame), "person": person,
             "missing_joints": [n for n, ok in zip(JOINT_NAMES, present) if not ok],
@@ -458,6 +517,7 @@ class TrackerNode(FivesixNode):
             "envelope_radius_m": round(mean_radius(current), 4),
             "envelope_radius_predicted_m": round(mean_radius(predicted), 4),
             "envelope_fallback": bool(env.fallback), "envelope_horizon_s": round(float(env.horizon_s), 4),
+            **self._failsafe_status(now_ns),
         }
         self.pub_status.publish(msgs.json_string(self.last))
         self.last_result = r
@@ -476,40 +536,79 @@ class TrackerNode(FivesixNode):
                                             position=s.position, orientation=s.orientation, topic=COLLISION_TOPIC)
             self.pub_collision.publish(obj)
 
-    # ------------------------------------------------------------------ person lost
-    def _silent_s(self) -> float:
-        """Time without input: since the last cloud arrived, or since its output went out if
-        tracking it took longer (a slow first frame is not a lost person)."""
-        since = max(self.last_cloud_at or 0.0, self.last_output_at or 0.0)
-        return time.monotonic() - since
+    # ------------------------------------------------------------------ fail-safe
+    def _failsafe_status(self, now_ns: int) -> dict[str, Any]:
+        """The fail-safe keys of a status (``failsafe.FailSafe.status``), made invalid while a
+        guarded topic has a publisher it should not have."""
+        st = self.failsafe.status(now_ns, time.monotonic())
+        if self.spoofed:
+            st.update(level="error", envelope_valid=False, unexpected_publishers=list(self.spoofed))
+        return st
 
-    def check_person(self) -> None:
-        """Publish the person-lost outputs once no cloud came for ``person_timeout`` (timer)."""
-        if not self.person or self.last_cloud_at is None or self._silent_s() <= self.p.person_timeout:
-            return
+    def heartbeat(self) -> None:
+        """``/fivesix/status`` at ``status_rate`` also while no output goes out (timer): stale or
+        lost input keeps the last envelope, republished grown by ``max_speed`` x its age, and
+        announced (``input_lost``: once at ERROR, the envelope invalid); nothing is cleared."""
+        period = 1.0 / self.p.status_rate
         with self.lock:  # not between a frame's outputs
-            silent = self._silent_s()  # again: a frame may have been published meanwhile
-            if self.person and silent > self.p.person_timeout:
-                self._person_lost(silent)
+            now_s = time.monotonic()
+            if self.last_output_at is not None and now_s - self.last_output_at < period:
+                return  # that output's own status is the heartbeat
+            now_ns = self.now_ns()
+            state = self.failsafe.state(now_ns, now_s)
+            lost_stamp = None
+            if state is State.INPUT_LOST and not self.lost_announced:
+                self.lost_announced = True
+                silent = now_s - (self.failsafe.last_arrival_s or now_s)
+                self.get_logger().error(
+                    f"no usable fused cloud for {silent:.1f} s (newest data "
+                    f"{self.failsafe.age_s(now_ns) or 0.0:.1f} s old): input lost; the last envelope is kept, "
+                    "growing, and marked invalid")
+                if self.failsafe.out_stamp_ns is not None:
+                    # the joints are not known now: missing, on the input's clock at the newest data's
+                    # stamp plus the silence (a stamp of its own: not mistaken for that data's output)
+                    lost_stamp = self.failsafe.out_stamp_ns + int(silent * 1e9)
+                    nan = np.full((N_JOINTS, 3), np.nan)
+                    self.pub_joints.publish(msgs.joints_to_pose_array(nan, lost_stamp, self.frame, JOINTS_TOPIC))
+            radius = None
+            if state in (State.STALE, State.INPUT_LOST) and self.last_envelope is not None:
+                current, predicted, torso, head, stamp, latency_s, margin = self.last_envelope
+                more = self.failsafe.growth_m(now_ns, latency_s)
+                caps = grown(current, more)
+                radius = round(mean_radius(caps), 4)
+                nan = np.full((N_JOINTS, 3), np.nan)
+                none = np.zeros(N_JOINTS, dtype=bool)
+                self.pub_cyl.publish(result_markers(caps, nan, none, torso, head, True, stamp, self.frame,
+                                                    joint_radius=self.p.joint_radius, topic=CYLINDERS_TOPIC))
+                self.pub_pred.publish(result_markers(grown(predicted, more), nan, none, torso, head, True, stamp,
+                                                     self.frame, joint_radius=self.p.joint_radius,
+                                                     body_margin=margin + more, suffix="_predicted",
+                                                     rgba=RGBA_PREDICTED, topic=PREDICTED_TOPIC))
+                if self.pub_collision is not None:
+                    self._publish_collision(collision_shapes(caps, torso, head), stamp)
+            status = {"node": NODE_NAME, "heartbeat": True, "stamp_ns": self.failsafe.out_stamp_ns,
+                      "person": self.person, "profile": self.config.profile, **self._failsafe_status(now_ns)}
+            if lost_stamp is not None:
+                status.update(event="input_lost", stamp_ns=lost_stamp)
+            if radius is not None:
+                status["envelope_radius_m"] = radius
+            self.pub_status.publish(msgs.json_string(status))
 
-    def _person_lost(self, silent: float) -> None:
-        self.person = False
-        # on the input's clock: the last cloud's stamp plus the silence (a stamp of its own, so it
-        # is not mistaken for that cloud's output)
-        stamp = (self.last_stamp_ns or 0) + int(silent * 1e9)
-        self.get_logger().warning(f"no fused cloud for {silent:.1f} s: person lost")
-        nan = np.full((N_JOINTS, 3), np.nan)
-        none = np.zeros(N_JOINTS, dtype=bool)
-        self.pub_joints.publish(msgs.joints_to_pose_array(nan, stamp, self.frame, JOINTS_TOPIC))
-        for pub, suffix, topic in ((self.pub_cyl, "", CYLINDERS_TOPIC), (self.pub_pred, "_predicted", PREDICTED_TOPIC)):
-            pub.publish(result_markers((), nan, none, None, None, False, stamp, self.frame,
-                                       joint_radius=self.p.joint_radius, suffix=suffix, topic=topic))
-        if self.pub_collision is not None:
-            self._publish_collision([], stamp)
-        self.last = {"node": NODE_NAME, "stamp_ns": stamp, "person": False, "event": "person_lost",
-                     "missing_joints": list(JOINT_NAMES), "present": {n: False for n in JOINT_NAMES},
-                     "silent_s": round(silent, 2), "profile": self.config.profile}
-        self.pub_status.publish(msgs.json_string(self.last))
+    def check_publishers(self) -> None:
+        """Compare the publishers of the guarded topics with the expected ones (timer); an
+        unexpected one is an ERROR (logged, in status and diagnostics) until it is gone."""
+        complaints = []
+        for g in self.topic_guards:
+            infos = self.get_publishers_info_by_topic(g.topic)
+            report = g.check((i.node_namespace, i.node_name) for i in infos)
+            if not report.ok:
+                complaints.append(report.text())
+        if complaints and complaints != self.spoofed:
+            for c in complaints:
+                self.get_logger().error(c)
+        elif self.spoofed and not complaints:
+            self.get_logger().info("the guarded topics have their expected publishers again")
+        self.spoofed = complaints
 
     # ------------------------------------------------------------------ diagnostics
     def publish_diagnostics(self) -> None:
@@ -531,12 +630,20 @@ class TrackerNode(FivesixNode):
             "dropped_nonfinite_points": self.nonfinite_points,
             "skipped_busy": self.worker.replaced, "errors": self.track_errors,
         }
-        if r is None:
-            level, text = "warn", "no fused cloud yet"
-        elif not self.person:
-            level, text = "warn", "no person"
-        else:
-            level, text = "ok", f"tracking at {values['rate_hz']:.1f} Hz"
+        now_ns, now_s = self.now_ns(), time.monotonic()
+        state = self.failsafe.state(now_ns, now_s)
+        fs = self._failsafe_status(now_ns)
+        values.update({k: fs[k] for k in ("state", "envelope_valid", "data_age_s", "dropped_too_old",
+                                          "dropped_from_future", "restarts")})
+        age = self.failsafe.age_s(now_ns)
+        level = LEVEL[state]
+        text = {State.STARTING: "no fused cloud yet", State.NO_PERSON: "no person",
+                State.TRACKING: f"tracking at {values['rate_hz']:.1f} Hz",
+                State.UNSURE: f"tracking at {values['rate_hz']:.1f} Hz, unsure: envelope widened",
+                State.STALE: f"stale: newest data {age or 0.0:.2f} s old, envelope growing",
+                State.INPUT_LOST: "input lost: envelope invalid (kept, growing)"}[state]
+        if self.spoofed:
+            level, text = "error", "; ".join(self.spoofed)
         statuses = [msgs.diagnostic_status(NODE_NAME, level, text, values)]
         if r is not None:
             person = bool(self.last.get("person"))
