@@ -101,23 +101,38 @@ NODES: tuple[NodeSpec, ...] = (
 
 @dataclass(frozen=True)
 class NodeInstance:
-    """One node to start: its spec, ROS name and per-node ROS arguments."""
+    """One node to start: its spec, ROS name and its own parameters (typed values: str, bool,
+    int, float or a list of one of them), which beat the params file's."""
 
     spec: NodeSpec
     name: str
-    params: tuple[tuple[str, str], ...] = field(default=())
+    params: tuple[tuple[str, Any], ...] = field(default=())
 
     def ros_args(self, params_file: Path | None) -> list[str]:
-        """``--ros-args -r __node:=NAME [--params-file F] [-p k:=v ...]``."""
+        """``--ros-args -r __node:=NAME [--params-file F] [-p NAME:k:=v ...]``: each ``-p``
+        names the node, or a value in the params file's block of that node would beat it
+        (rcl applies ``/**`` values, which an unnamed ``-p`` is, before the node's own)."""
         args = ["--ros-args", "-r", f"__node:={self.name}"]
         if params_file is not None:
             args += ["--params-file", str(params_file)]
         for k, v in self.params:
-            args += ["-p", f"{k}:={v}"]
+            args += ["-p", f"{self.name}:{k}:={ros_value(v)}"]
         return args
 
     def command(self, params_file: Path | None) -> list[str]:
         return [sys.executable, "-m", self.spec.module_path, *self.ros_args(params_file)]
+
+
+def ros_value(value: Any) -> str:
+    """A typed parameter value as the text of ``-p name:=value`` (rcl parses it as YAML): a
+    string stays a string (quoted), a bool is ``true``/``false``, a list is ``[a, b]``."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(ros_value(v) for v in value) + "]"
+    return yaml_str(str(value))
 
 
 def yaml_str(text: str) -> str:
@@ -185,26 +200,43 @@ def _base_names(params_file: Path | None) -> list[str]:
     return _camera_table(params_file, "base_name")
 
 
-def bag_params(bag: Path, params_file: Path | None) -> dict[str, list[tuple[str, str]]]:
+def _tracker_sets_body(params_file: Path | None) -> bool:
+    """Whether a params file's ``tracker`` block gives the subject's body (``body_config`` or
+    any ``body.*``); an unreadable file counts as not (the nodes report it)."""
+    if params_file is None:
+        return False
+    import yaml
+
+    try:
+        doc = yaml.safe_load(params_file.read_text()) or {}
+        tracker = (doc.get("tracker") or doc.get("/tracker") or {}).get("ros__parameters") or {}
+    except (OSError, yaml.YAMLError, AttributeError):
+        return False
+    body = tracker.get("body")
+    return bool(tracker.get("body_config")) or (isinstance(body, dict) and any(body.values()))
+
+
+def bag_params(bag: Path, params_file: Path | None) -> dict[str, list[tuple[str, Any]]]:
     """Per node (spec name, ``"*"`` = every node) the parameters a bag replay needs: the bag's
     time on ``/clock`` and ``use_sim_time`` everywhere (latency and prediction against the
-    recorded stamps, not today's clock), the player waiting for the segmenters to listen, and,
-    for a ``fivesix synth`` directory replayed with its own ``workcell.yaml``, the tracker's
-    ``body_config`` from the ``body.yaml`` beside it."""
+    recorded stamps, not today's clock: a year-old stamp against the wall clock is clamped to
+    the tracker's ``max_latency``), the player waiting for every segmenter's camera_info before
+    it plays (else the first second is lost to discovery), and, for a ``fivesix synth``
+    directory (a ``body.yaml`` beside the bag) replayed with a params file that gives no body,
+    the tracker's ``body_config`` from that ``body.yaml`` (the seed profile needs one)."""
     infos = [f"/{b}/sd/camera_info" for b in _base_names(params_file)]  # every segmenter takes its camera_info
-    out: dict[str, list[tuple[str, str]]] = {
-        "*": [("use_sim_time", "true")],
-        "player": [("publish_clock", "true"), ("wait_for_subscribers", "1"),
-                   ("wait_topics", "[" + ", ".join(yaml_str(t) for t in infos) + "]")]}
+    out: dict[str, list[tuple[str, Any]]] = {
+        "*": [("use_sim_time", True)],
+        "player": [("publish_clock", True), ("wait_for_subscribers", 1), ("wait_topics", infos)]}
     body = bag.parent / "body.yaml"
-    if body.is_file() and params_file is not None and params_file.resolve() == (bag.parent / "workcell.yaml").resolve():
-        out["tracker"] = [("body_config", yaml_str(str(body)))]
+    if body.is_file() and not _tracker_sets_body(params_file):
+        out["tracker"] = [("body_config", str(body))]
     return out
 
 
 def plan(source: str, *, bag: Path | None = None, cameras: Sequence[str] = DEFAULT_CAMERAS,
          nodes: Sequence[NodeSpec] = NODES, quiet: bool = False,
-         extra: dict[str, list[tuple[str, str]]] | None = None) -> list[NodeInstance]:
+         extra: dict[str, list[tuple[str, Any]]] | None = None) -> list[NodeInstance]:
     """The node instances to start for ``source`` (``synthetic``, ``bag`` or ``live``);
     ``extra``: more parameters per node spec name (``"*"``: for every node).
 
@@ -225,7 +257,7 @@ def plan(source: str, *, bag: Path | None = None, cameras: Sequence[str] = DEFAU
             continue
         params = list(spec.params)
         if spec.source == "bag":
-            params.append(("bag", yaml_str(str(bag))))
+            params.append(("bag", str(bag)))
         params += (extra or {}).get("*", []) + (extra or {}).get(spec.name, [])
         if spec.per_camera:
             for cam in cameras:
@@ -235,6 +267,72 @@ def plan(source: str, *, bag: Path | None = None, cameras: Sequence[str] = DEFAU
     if not out:
         raise LaunchError(f"nothing to launch for source {source!r}: give --synthetic or --bag DIR")
     return out
+
+
+@dataclass(frozen=True)
+class GraphPlan:
+    """Everything about one run of the graph, for ``fivesix launch`` and
+    ``launch/workcell.launch.py`` alike (one source of truth): the nodes with their own
+    parameters, the params file every node reads, the environment the node processes get.
+
+    The run's rules, which both launchers follow: every node is its own process; when any node
+    exits the graph stops (a source that finished, exit 0, e.g. the player at the end of its
+    bag, is a normal end; any other exit a failure); SIGINT or SIGTERM stops every node (they
+    end within :data:`STOP_GRACE_S`).
+    """
+
+    source: str
+    bag: Path | None
+    params_file: Path | None
+    instances: tuple[NodeInstance, ...]
+    env: dict[str, str]
+
+    def summary(self) -> list[str]:
+        """Lines saying what runs (the launchers log them)."""
+        lines = [f"params file {self.params_file}" if self.params_file is not None
+                 else "no params file (no --params-file, no config/workcell.yaml): node defaults"]
+        if self.bag is not None:
+            lines.append(f"bag {self.bag}")
+        lines.append("environment " + " ".join(f"{k}={v}" for k, v in sorted(self.env.items())))
+        return lines
+
+
+#: seconds a node needs at most to stop cleanly after SIGINT/SIGTERM (nodes/runtime.py)
+STOP_GRACE_S = 3.0
+
+
+def graph_plan(source: str, *, bag: str | os.PathLike | None = None,
+               params_file: str | os.PathLike | None = None, base_env: dict[str, str] | None = None,
+               quiet: bool = False) -> GraphPlan:
+    """The plan of a run (see :class:`GraphPlan`).
+
+    Args:
+        source: ``synthetic``, ``bag`` or ``live``.
+        bag: a rosbag2 directory or a ``fivesix synth`` output directory (its ``bag/``).
+        params_file: every node's params file; None: the ``workcell.yaml`` beside a synth
+            bag, else the shipped ``config/workcell.yaml``.
+        base_env: the environment the node processes inherit (default ``os.environ``): only
+            what it lacks goes into :attr:`GraphPlan.env`.
+        quiet: no log line for nodes whose module does not exist.
+
+    Raises:
+        LaunchError: unknown source, ``bag`` source without a bag, an unreadable params file,
+            nothing to launch.
+    """
+    if source not in SOURCES:
+        raise LaunchError(f"unknown source {source!r} (one of {', '.join(SOURCES)})")
+    bag_path = resolve_bag(bag) if bag not in (None, "") and source == "bag" else None
+    if source == "bag" and bag_path is None:
+        raise LaunchError("the bag source needs a bag directory (a rosbag2 directory or a `fivesix synth` output)")
+    pf = Path(params_file) if params_file not in (None, "") else default_params_file(bag_path)
+    if pf is not None:
+        check_params_file(pf)
+    extra = bag_params(bag_path, pf) if bag_path is not None else None
+    instances = plan(source, bag=bag_path, cameras=cameras_of(pf), extra=extra, quiet=quiet)
+    base = dict(os.environ if base_env is None else base_env)
+    full = graph_env(base)
+    env = {k: v for k, v in full.items() if base.get(k) != v}
+    return GraphPlan(source, bag_path, pf, tuple(instances), env)
 
 
 def graph_env(base: dict[str, str] | None = None, domain: int | None = None) -> dict[str, str]:
@@ -506,20 +604,14 @@ def launch(source: str, *, bag: str | os.PathLike | None = None,
     Raises:
         LaunchError: bad arguments or nothing to launch.
     """
-    bag_path = resolve_bag(bag) if bag is not None else None
     if domain is not None and not 0 <= domain <= 232:
         raise LaunchError(f"--domain {domain}: a ROS domain is 0-232 (101 at most with many processes)")
-    pf = Path(params_file) if params_file is not None else default_params_file(bag_path)
-    if pf is not None:
-        check_params_file(pf)
-        log(f"params file {pf}")
-    else:
-        log("no params file (no --params-file, no config/workcell.yaml): node defaults")
-    extra = bag_params(bag_path, pf) if source == "bag" and bag_path is not None else None
-    instances = plan(source, bag=bag_path, cameras=cameras_of(pf), extra=extra)
+    gp = graph_plan(source, bag=bag, params_file=params_file)
+    for line in gp.summary()[:-1]:
+        log(line)
     if single_process:
-        return run_single_process(instances, pf, domain)
+        return run_single_process(gp.instances, gp.params_file, domain)
     env = graph_env(domain=domain)
     log(f"domain {env.get('ROS_DOMAIN_ID', '0')}, discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}, "
         f"Fast DDS profile {env.get(PROFILE_ENV, env.get('FASTDDS_DEFAULT_PROFILES_FILE', 'default'))}")
-    return ProcessGraph(instances, pf, env, stop_timeout).run()
+    return ProcessGraph(gp.instances, gp.params_file, env, stop_timeout).run()

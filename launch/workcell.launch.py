@@ -1,73 +1,97 @@
 """The fivesix node graph for a full ROS 2 install: ``ros2 launch fivesix_tracking workcell.launch.py``.
 
 Arguments:
-    params_file: the ROS 2 params file of every node (default: the installed
-        ``config/workcell.yaml``).
-    source: ``synthetic`` (the live synthetic workcell), ``bag`` (play ``bag``) or ``live``
-        (real Kinects publish the camera topics; only the algorithm nodes start).
-    bag: the rosbag2 directory for ``source:=bag``.
+    source: ``synthetic`` (the live synthetic workcell, the default), ``bag`` (play ``bag``) or
+        ``live`` (real Kinects publish the camera topics; only the algorithm nodes start).
+        Anything else is an error before any node starts.
+    bag: for ``source:=bag``, a rosbag2 directory or a ``fivesix synth`` output directory.
+    params_file: the ROS 2 params file of every node (default: the ``workcell.yaml`` beside a
+        ``fivesix synth`` bag, else the installed ``config/workcell.yaml``).
 
-The nodes are those of ``fivesix_tracking.launcher.NODES`` (the same list ``fivesix launch``
-starts), each its own process, with the shared-memory Fast DDS profile and the malloc settings
-of shared/ROS_NOTES.md. Nodes whose module is not written yet are left out.
+What runs is :func:`fivesix_tracking.launcher.graph_plan`, the plan ``fivesix launch`` runs
+too: the same nodes (one segmenter per camera of ``params_file``), the same per-node
+parameters (for a bag: ``use_sim_time`` everywhere, the player's ``/clock``, its waiting for
+every segmenter, the tracker's ``body_config`` from a synth directory's ``body.yaml``), the
+same environment (the shared-memory Fast DDS profile, malloc thresholds, localhost discovery,
+each unless already set). As with ``fivesix launch``, the graph stops when any node exits (the
+player at the end of its bag: a normal end), and a SIGINT that reached only the launch process
+(a supervisor's) is passed to every node, which then stops within 3 s.
 """
 
 from __future__ import annotations
 
 import os
+import signal
+from functools import partial
 
-try:  # only a full ROS 2 install has launch / launch_ros (not on PyPI)
-    from launch import LaunchDescription
-    from launch.actions import DeclareLaunchArgument, LogInfo, SetEnvironmentVariable
-    from launch.conditions import LaunchConfigurationEquals
-    from launch.substitutions import LaunchConfiguration
-    from launch_ros.actions import Node
-except ImportError:  # pragma: no cover - pip-only environment: `fivesix launch` instead
-    LaunchDescription = None
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, EmitEvent, LogInfo, OpaqueFunction, RegisterEventHandler
+from launch.event_handlers import OnProcessExit, OnShutdown
+from launch.events import Shutdown
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
 
-from fivesix_tracking.launcher import DEFAULT_CAMERAS, MALLOC_ENV, NODES, cameras_of
+from fivesix_tracking.launcher import PACKAGE, SOURCES, LaunchError, graph_plan
 
 
-def _share_dir() -> str:
+def _on_exit(name: str, is_source: bool, event, context):
+    code = event.returncode
+    if code == 0:
+        why = f"{name} finished" if is_source else f"{name} ended"
+    else:
+        why = f"{name} exited with code {code}"
+    return [LogInfo(msg=f"{why}; stopping the graph"), EmitEvent(event=Shutdown(reason=why))]
+
+
+def _forward_sigint(nodes, event, context):
+    """launch does not signal its processes after a SIGINT of its own (it assumes the terminal
+    sent one to the whole process group): a SIGINT sent to the launch process alone would
+    leave the nodes running until the SIGTERM 5 s later. Send it (the nodes ignore a
+    duplicate)."""
+    if not getattr(event, "due_to_sigint", False) or context.noninteractive:
+        return None  # launch sends SIGINT itself
+    for node in nodes:
+        pid = (node.process_details or {}).get("pid")
+        if pid is not None and node.return_code is None:
+            try:
+                os.kill(pid, signal.SIGINT)
+            except ProcessLookupError:
+                pass
+    return None
+
+
+def _graph(context):
+    source = LaunchConfiguration("source").perform(context)
     try:
-        from ament_index_python.packages import get_package_share_directory
+        gp = graph_plan(source, bag=LaunchConfiguration("bag").perform(context),
+                        params_file=LaunchConfiguration("params_file").perform(context))
+    except LaunchError as exc:
+        raise RuntimeError(f"workcell.launch.py: {exc}") from None
+    actions = [LogInfo(msg=line) for line in gp.summary()]
+    nodes = []
+    for inst in gp.instances:
+        params = [str(gp.params_file)] if gp.params_file is not None else []
+        if inst.params:
+            params.append({k: list(v) if isinstance(v, tuple) else v for k, v in inst.params})
+        node = Node(package=PACKAGE, executable=inst.spec.module, name=inst.name, namespace="/",
+                    output="screen", parameters=params, additional_env=gp.env)
+        nodes.append(node)
+        actions.append(node)
+        actions.append(RegisterEventHandler(OnProcessExit(
+            target_action=node, on_exit=partial(_on_exit, inst.name, inst.spec.source is not None))))
+    actions.append(RegisterEventHandler(OnShutdown(on_shutdown=partial(_forward_sigint, nodes))))
+    return actions
 
-        return get_package_share_directory("fivesix_tracking")
-    except Exception:  # noqa: BLE001 - not installed in an ament index: the source tree
-        return os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 
-
-def generate_launch_description():
-    if LaunchDescription is None:
-        raise RuntimeError("launch and launch_ros are not installed: use `fivesix launch`")
-    share = _share_dir()
-    default_params = os.path.join(share, "config", "workcell.yaml")
-    params_file = LaunchConfiguration("params_file")
-    actions = [
-        DeclareLaunchArgument("params_file", default_value=default_params,
-                              description="ROS 2 params file of every node"),
-        DeclareLaunchArgument("source", default_value="synthetic",
-                              description="synthetic | bag | live"),
-        DeclareLaunchArgument("bag", default_value="", description="rosbag2 directory for source:=bag"),
-        SetEnvironmentVariable("FASTRTPS_DEFAULT_PROFILES_FILE",
-                               os.path.join(share, "config", "fastdds_shm.xml")),
-    ]
-    actions += [SetEnvironmentVariable(k, v) for k, v in MALLOC_ENV.items()]
-    cameras = cameras_of(default_params) if os.path.isfile(default_params) else list(DEFAULT_CAMERAS)
-    for spec in NODES:
-        if not spec.available():
-            actions.append(LogInfo(msg=f"{spec.name}: {spec.module_path} not written yet; not started"))
-            continue
-        condition = LaunchConfigurationEquals("source", spec.source) if spec.source else None
-        extra = dict(spec.params)
-        if spec.source == "bag":
-            extra["bag"] = LaunchConfiguration("bag")
-        instances = ([(f"{spec.name}_{c}", {**extra, "camera": c}) for c in cameras]
-                     if spec.per_camera else [(spec.name, extra)])
-        for name, params in instances:
-            actions.append(Node(
-                package="fivesix_tracking", executable=spec.module, name=name, output="screen",
-                parameters=[params_file, params] if params else [params_file],
-                condition=condition,
-            ))
-    return LaunchDescription(actions)
+def generate_launch_description() -> LaunchDescription:
+    """The launch arguments (see the module docstring) and the graph of ``graph_plan``."""
+    return LaunchDescription([
+        DeclareLaunchArgument("source", default_value="synthetic", choices=list(SOURCES),
+                              description="where the camera topics come from: " + " | ".join(SOURCES)),
+        DeclareLaunchArgument("bag", default_value="",
+                              description="for source:=bag: a rosbag2 directory or a `fivesix synth` output directory"),
+        DeclareLaunchArgument("params_file", default_value="",
+                              description="every node's params file (default: the workcell.yaml beside a "
+                                          "`fivesix synth` bag, else the installed config/workcell.yaml)"),
+        OpaqueFunction(function=_graph),
+    ])

@@ -54,3 +54,9 @@ A per-camera node (the segmenter) is started once per camera as ``segmenter_<cam
 ``-p camera:=<camera>``. Outputs carry the stamp of the input they were computed from
 (``msgs.header_ns(msg)``), never ``now()``.
 """
+
+# A node process handles SIGINT/SIGTERM from its first import on (nodes/stopping.py): this
+# package is imported before any node module, by `python -m` and by the console scripts.
+from . import stopping as _stopping  # noqa: E402
+
+_stopping.install_early()

@@ -11,7 +11,8 @@ writable ``ROS_LOG_DIR``, the shipped Fast DDS profile), initialises rclpy on an
 -r __node:=name`` work as with ``ros2 run``), builds the node(s), and spins one
 ``SingleThreadedExecutor`` (``MultiThreadedExecutor`` collapses on point clouds here) until:
 
-* SIGINT or SIGTERM: clean stop, exit code 0, no traceback (a second signal exits at once);
+* SIGINT or SIGTERM at any moment (:mod:`.stopping`: during start-up and warm-up too): clean
+  stop, exit code 0, no traceback, within :data:`.stopping.GRACE_S`;
 * a node calls :meth:`FivesixNode.request_exit` (e.g. the player reached the end of its bag):
   that code;
 * a start-up error of a known kind (:data:`EXPECTED_ERRORS`: a bad parameter, a missing bag, a
@@ -26,7 +27,6 @@ from __future__ import annotations
 
 import ctypes
 import os
-import signal
 import sys
 import tempfile
 import threading
@@ -48,6 +48,7 @@ from rclpy.signals import SignalHandlerOptions
 from ..bag.reader import BagReadError
 from ..config import ConfigError
 from ..shipped import shipped_file
+from . import stopping
 from .msgs import MessageError
 
 try:  # the pybind11 error type of rcl (bad --ros-args, unparsable params file, ...)
@@ -310,6 +311,7 @@ class FivesixNode(Node):
     def __init__(self, node_name: str, *, context: Context | None = None,
                  cli_args: list[str] | None = None, **kwargs: Any) -> None:
         super().__init__(node_name, context=context, cli_args=cli_args, **kwargs)
+        stopping.built(self, context)  # torn down even if a stop interrupts the rest of __init__
         self._exit_lock = threading.Lock()
         self._exit: tuple[int, str | None] | None = None
         self._wake = self.create_guard_condition(lambda: None)
@@ -404,14 +406,11 @@ def run_nodes(node_factories: Sequence[NodeFactory], args: list[str] | None = No
     if not argv or argv[0].startswith("-"):
         argv.insert(0, name or "fivesix")
     label = name or (_display_name(node_factories[0]) if node_factories else "fivesix")
-    stop = threading.Event()
-
-    def on_signal(signum: int, _frame: Any) -> None:
-        if stop.is_set():  # second signal: do not wait for a clean shutdown
-            os._exit(128 + signum)
-        stop.set()
-
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    # SIGINT/SIGTERM at any moment (nodes/stopping.py): while starting, StopRequested unwinds
+    # the construction (a numba warm-up too); while running, the spin loop ends.
+    own_handlers = not stopping.is_installed()
+    stopping.install("starting", label)
+    stop = stopping.stop_event()
     configure_process()
     ctx = Context()
     nodes: list[Node] = []
@@ -419,25 +418,40 @@ def run_nodes(node_factories: Sequence[NodeFactory], args: list[str] | None = No
     code = EXIT_OK
     try:
         try:
+            stopping.set_phase("starting")
             rclpy.init(args=argv, context=ctx, domain_id=domain_id,
                        signal_handler_options=SignalHandlerOptions.NO)
             executor = SingleThreadedExecutor(context=ctx)
             for factory in node_factories:
-                if stop.is_set():
-                    break
+                stopping.check()
                 label = _display_name(factory)
                 node = factory(context=ctx)
                 nodes.append(node)
                 executor.add_node(node)
+            stopping.check()
+            stopping.set_phase("running")
+        except stopping.StopRequested:
+            code = EXIT_OK
         except EXPECTED_ERRORS as exc:
             print(_error_line(label, exc), file=sys.stderr, flush=True)
-            return EXIT_START_ERROR
-        code = _spin(executor, nodes, stop, label)
-        return code
+            code = EXIT_START_ERROR
+        else:
+            code = _spin(executor, nodes, stop, label)
     finally:
-        teardown(executor, nodes, ctx)
-        for s, h in previous.items():
-            signal.signal(s, h)
+        stopping.set_phase("stopping")
+        # a node whose construction a stop or an error interrupted is destroyed too (its
+        # participant), without its stop(): it started no threads (they start last)
+        partial_nodes = [n for n in stopping.take_built(ctx) if all(n is not m for m in nodes)]
+        teardown(executor, nodes, ctx, partial_nodes)
+        stopping.finished()
+        if own_handlers:
+            stopping.uninstall()
+    if not own_handlers:
+        # a node's own process: the participants are gone, the interpreter's finalisation (numba,
+        # llvmlite, rclpy module teardown: 1-5 s on a loaded machine, with the signal handlers
+        # already reset) has nothing left to clean up
+        stopping.exit_process(code)
+    return code
 
 
 def _spin(executor: SingleThreadedExecutor, nodes: list[Node], stop: threading.Event,
@@ -461,9 +475,12 @@ def _spin(executor: SingleThreadedExecutor, nodes: list[Node], stop: threading.E
     return EXIT_OK
 
 
-def teardown(executor: SingleThreadedExecutor | None, nodes: list[Node], ctx: Context) -> None:
+def teardown(executor: SingleThreadedExecutor | None, nodes: list[Node], ctx: Context,
+             partial_nodes: Sequence[Node] = ()) -> None:
     """Stop (``node.stop()`` where a node has one), remove and destroy ``nodes`` in reverse
-    order, shut the executor (None: none) and the context down."""
+    order, destroy ``partial_nodes`` (whose construction did not finish), shut the executor
+    (None: none) and the context down."""
+    trace = _stop_trace()
     for node in reversed(nodes):
         stop_node = getattr(node, "stop", None)
         if stop_node is not None:
@@ -471,19 +488,37 @@ def teardown(executor: SingleThreadedExecutor | None, nodes: list[Node], ctx: Co
                 stop_node()
             except Exception as exc:  # noqa: BLE001 - shutting down: report, go on
                 print(_error_line(node.get_name(), exc), file=sys.stderr, flush=True)
+    trace("nodes stopped")
     for node in reversed(nodes):
         if executor is not None:
             executor.remove_node(node)
         node.destroy_node()
+    for node in partial_nodes:
+        try:
+            node.destroy_node()
+        except Exception:  # noqa: BLE001 - half built: destroy what there is
+            pass
+    trace("nodes destroyed")
     if executor is not None:
         executor.shutdown(timeout_sec=1.0)
+    trace("executor shut down")
     rclpy.try_shutdown(context=ctx)
+    trace(f"context shut down; own Fast DDS files {[p.name for p in stopping.own_shm_files()]}")
+
+
+def _stop_trace() -> Callable[[str], None]:
+    """With FIVESIX_STOP_TRACE=1, a function printing the seconds since the teardown began."""
+    if os.environ.get("FIVESIX_STOP_TRACE") != "1":
+        return lambda _what: None
+    t0 = time.monotonic()
+    return lambda what: print(f"[stop] {what} after {time.monotonic() - t0:.2f} s", file=sys.stderr, flush=True)
 
 
 def warm_up_kernels(node: Node, fn: Callable[[], Any]) -> None:
     """Run ``fn`` (a core's warm-up: its numba kernels compiled or loaded from the cache) before
     the node subscribes, so the first real frame is not seconds late; a failure is logged, not
     fatal (the kernels then load on the first frame)."""
+    stopping.check()  # a stop during start-up: not a warm-up first
     t0 = time.perf_counter()
     try:
         fn()
