@@ -19,6 +19,9 @@ $(STAMP): setup.py setup.cfg requirements.txt requirements-ros.txt
 	@$(VPY) -c "import rclpy" 2>/dev/null || { echo "make venv: rclpy not importable, installing the ROS 2 Jazzy wheels"; \
 		$(PIP) -r requirements-ros.txt 2>> $(VENV)/pip.log || { cat $(VENV)/pip.log; exit 1; }; }
 	@$(PIP) --no-deps -e . 2>> $(VENV)/pip.log || { cat $(VENV)/pip.log; exit 1; }
+	@# every numba kernel the nodes use, compiled once into numba's cache (not once per node process)
+	@echo "make venv: compiling the numba kernels (fivesix warm-up)"
+	@$(VENV)/bin/fivesix warm-up
 	@touch $(STAMP)
 
 test: venv

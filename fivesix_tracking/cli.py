@@ -162,6 +162,28 @@ def cmd_play(args: argparse.Namespace) -> int:
     return player_main(["fivesix-play", "--ros-args", *ros, *args.ros_args])
 
 
+def cmd_warm_up(args: argparse.Namespace) -> int:
+    """Compile every numba kernel a node can reach into numba's cache (once per install)."""
+    import json
+    import time
+
+    from .config import ConfigError
+    from .warm_up import warm_up_all
+
+    t0 = time.perf_counter()
+    try:
+        parts = warm_up_all(args.params_file, log=lambda line: print(line, file=sys.stderr, flush=True))
+    except ConfigError as e:
+        print(f"fivesix warm-up: {e}", file=sys.stderr)
+        return 2
+    total = round(time.perf_counter() - t0, 2)
+    if args.json:
+        print(json.dumps({"parts_s": parts, "total_s": total}))
+    else:
+        print(f"numba kernels cached in {total:.1f} s")
+    return 0
+
+
 def cmd_launch(args: argparse.Namespace) -> int:
     """Start the node graph (fivesix_tracking.launcher)."""
     from .launcher import LaunchError, launch
@@ -375,6 +397,12 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=[],
                     help="last: more ROS arguments for the node, e.g. --ros-args -p topics:=[/a]")
     pl.set_defaults(func=cmd_play)
+
+    w = sub.add_parser("warm-up", help="compile every numba kernel the nodes use into numba's cache "
+                       "(once per install; make venv runs it)")
+    w.add_argument("--params-file", help="camera table and body to warm up with (default: config/workcell.yaml)")
+    w.add_argument("--json", action="store_true")
+    w.set_defaults(func=cmd_warm_up)
 
     la = sub.add_parser("launch", help="start the node graph (each node in its own process)")
     la.add_argument("--params-file", help="ROS 2 params file for every node (default: config/workcell.yaml)")

@@ -475,8 +475,8 @@ def sagittal_yaw(pts: np.ndarray, yaw0: float, span: float = math.radians(24.0),
     section is not an ellipse (the front bulges), which a fitted ellipse's axes are not robust
     to. At most ``max_points`` points are used (an even subsample)."""
     pts = np.ascontiguousarray(pts, dtype=np.float64)
-    if len(pts) > max_points:
-        pts = pts[:: int(math.ceil(len(pts) / max_points))]
+    if len(pts) > max_points:  # contiguous: one kernel specialisation, warmed up at start
+        pts = np.ascontiguousarray(pts[:: int(math.ceil(len(pts) / max_points))])
     coarse = max(3.0 * step, span / 8.0)
     yaw, shift = yaw0, 0.0
     sc = None
@@ -1062,7 +1062,7 @@ def estimate_torso(cloud: np.ndarray, prior: TorsoState | None = None, arm_point
         diag["points"] = P
     if len(P) > st.max_points:  # an even subsample is plenty for the torso's few statistics
         k = int(math.ceil(len(P) / st.max_points))
-        P, arm = P[::k], arm[::k]
+        P, arm = np.ascontiguousarray(P[::k]), np.ascontiguousarray(arm[::k])  # one specialisation
     if prior is not None and arm.any():
         a_idx = np.nonzero(arm)[0]
         A = P[a_idx]
