@@ -222,14 +222,16 @@ def bag_params(bag: Path, params_file: Path | None) -> dict[str, list[tuple[str,
     recorded stamps, not today's clock: a year-old stamp against the wall clock is clamped to
     the tracker's ``max_latency``), the player waiting for every segmenter's camera_info before
     it plays (else the first second is lost to discovery), and, for a ``fivesix synth``
-    directory (a ``body.yaml`` beside the bag) replayed with a params file that gives no body,
-    the tracker's ``body_config`` from that ``body.yaml`` (the seed profile needs one)."""
+    directory (a ``body.yaml`` beside the bag) replayed with its own ``workcell.yaml`` or with a
+    params file that gives no body, the tracker's ``body_config`` from that ``body.yaml`` (the
+    seed profile needs one)."""
     infos = [f"/{b}/sd/camera_info" for b in _base_names(params_file)]  # every segmenter takes its camera_info
     out: dict[str, list[tuple[str, Any]]] = {
         "*": [("use_sim_time", True)],
         "player": [("publish_clock", True), ("wait_for_subscribers", 1), ("wait_topics", infos)]}
     body = bag.parent / "body.yaml"
-    if body.is_file() and not _tracker_sets_body(params_file):
+    own = params_file is not None and params_file.resolve() == (bag.parent / "workcell.yaml").resolve()
+    if body.is_file() and (own or not _tracker_sets_body(params_file)):
         out["tracker"] = [("body_config", str(body))]
     return out
 

@@ -192,6 +192,14 @@ class Probe:
         self.close()
 
 
+def status_values(arrays: list[Any], name_prefix: str) -> list[dict[str, str]]:
+    """The key/values of every /diagnostics status whose name starts with ``name_prefix``, in
+    arrival order. /diagnostics has a publisher per node: never read "the last message" as if
+    it came from the node a test is about."""
+    return [{kv.key: kv.value for kv in st.values} for arr in arrays for st in arr.status
+            if st.name.startswith(name_prefix)]
+
+
 def error_lines(text: str) -> list[str]:
     """Non-empty lines of a process's stderr."""
     return [ln for ln in text.splitlines() if ln.strip()]

@@ -23,7 +23,7 @@ from fivesix_tracking.nodes import msgs
 from fivesix_tracking.synth.dataset import sequence
 from fivesix_tracking.synth.timing import EPOCH_NS
 from graph_util import _ros_env, _shm  # noqa: F401  (autouse fixtures)
-from graph_util import DOMAIN_ID, NodeProcess, Probe, error_lines, graph_env
+from graph_util import DOMAIN_ID, NodeProcess, Probe, error_lines, graph_env, status_values
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning:lark.*")
 
@@ -122,6 +122,10 @@ def test_bad_parameter_is_one_line(tmp_path):
     assert code == 2 and lines == ["[synthetic_workcell] error: parameter 'fps': expected 5.0 or 30.0, got 10.0"]
 
 
+def mine(diag: list[DiagnosticArray]) -> list[dict[str, str]]:
+    return status_values(diag, "synthetic_workcell: live rendering")
+
+
 @pytest.mark.parametrize("mode", ["--processes", "--single-process"])
 def test_launch_synthetic_publishes_and_stops_on_sigint(tmp_path, mode):
     cmd = [sys.executable, "-m", "fivesix_tracking.cli", "launch", "--synthetic", mode, "--domain", str(DOMAIN_ID)]
@@ -133,7 +137,7 @@ def test_launch_synthetic_publishes_and_stops_on_sigint(tmp_path, mode):
         launcher = NodeProcess(cmd, tmp_path, "launch", env)
         try:
             probe.spin_until(
-                lambda: len(depth) >= 2 and any(int(diag_values(d).get("frames_published", 0)) > 0 for d in diag),
+                lambda: len(depth) >= 2 and any(int(v.get("frames_published", 0)) > 0 for v in mine(diag)),
                 what="depth images and diagnostics from the launched graph",
                 also=lambda: launcher.poll() is None or pytest.fail(f"launcher exited:\n{launcher.stderr}"))
             code = launcher.interrupt()
@@ -142,7 +146,7 @@ def test_launch_synthetic_publishes_and_stops_on_sigint(tmp_path, mode):
     err = launcher.stderr
     assert code == 0, err
     assert "Traceback" not in err
-    values = diag_values(diag[-1])
+    values = mine(diag)[-1]  # the synthetic workcell's latest (the other nodes publish /diagnostics too)
     assert values["target_hz"] == "5" and {"achieved_hz", "frames_dropped_late", "render_ms_mean"} <= set(values)
     for spec in NODES:
         if spec.source is None and not spec.available():
@@ -155,18 +159,9 @@ def test_launch_synthetic_publishes_and_stops_on_sigint(tmp_path, mode):
 
 
 def test_launch_file_compiles():
+    """Syntax only: loading it needs the launch framework (test_ros2_launch.py runs it)."""
     path = REPO / "launch" / "workcell.launch.py"
-    code = compile(path.read_text(), str(path), "exec")
-    namespace: dict = {"__file__": str(path), "__name__": "workcell_launch"}
-    exec(code, namespace)  # the launch/launch_ros imports are guarded: this works without them
-    generate = namespace["generate_launch_description"]
-    try:
-        import launch_ros  # noqa: F401 - only in a full ROS 2 install
-    except ImportError:
-        with pytest.raises(RuntimeError, match="fivesix launch"):
-            generate()
-        pytest.skip("launch_ros is not installed: generate_launch_description() not run")
-    assert generate() is not None
+    compile(path.read_text(), str(path), "exec")
 
 
 def test_clean_stale_shm_removes_only_dead_owners(tmp_path):
@@ -216,10 +211,38 @@ def test_bag_launch_plan_uses_the_bag_clock_and_body(tmp_path):
     (tmp_path / "body.yaml").write_text("subject: 1\n")
     extra = bag_params(tmp_path / "bag", tmp_path / "workcell.yaml")
     inst = {i.name: dict(i.params) for i in plan("bag", bag=tmp_path / "bag", extra=extra, quiet=True)}
-    assert all(p["use_sim_time"] == "true" for p in inst.values())
-    assert inst["player"]["publish_clock"] == "true" and inst["player"]["wait_for_subscribers"] == "1"
-    assert inst["player"]["wait_topics"] == "[" + ", ".join(f"'/kinect2_{k}/sd/camera_info'" for k in (1, 2, 3, 4)) + "]"
-    assert inst["tracker"]["body_config"] == f"'{tmp_path / 'body.yaml'}'"
-    # another params file: its own body config (if any) is not overridden
+    assert all(p["use_sim_time"] is True for p in inst.values())
+    assert inst["player"]["publish_clock"] is True and inst["player"]["wait_for_subscribers"] == 1
+    assert inst["player"]["wait_topics"] == [f"/kinect2_{k}/sd/camera_info" for k in (1, 2, 3, 4)]
+    assert inst["tracker"]["body_config"] == str(tmp_path / "body.yaml")
+    # another params file that gives a body (the shipped one: body.*): not overridden
     other = bag_params(tmp_path / "bag", PARAMS_FILE)
     assert "tracker" not in other
+    # ... one that gives none: the body.yaml beside the bag
+    (tmp_path / "mine.yaml").write_text("/**:\n  ros__parameters:\n    cameras: [kinect2_1]\n"
+                                        "tracker:\n  ros__parameters:\n    body_config: ''\n")
+    assert bag_params(tmp_path / "bag", tmp_path / "mine.yaml")["tracker"] == [("body_config", str(tmp_path / "body.yaml"))]
+    # the -p of a node names it: a value in the params file's block of that node would beat a bare -p
+    tracker = next(i for i in plan("bag", bag=tmp_path / "bag", extra=extra, quiet=True) if i.name == "tracker")
+    assert f"tracker:body_config:='{tmp_path / 'body.yaml'}'" in tracker.ros_args(None)
+    assert "tracker:use_sim_time:=true" in tracker.ros_args(None)
+
+
+def test_graph_plan_is_one_for_both_launchers(tmp_path):
+    from fivesix_tracking.launcher import LaunchError, graph_plan
+
+    with pytest.raises(LaunchError, match="unknown source 'synth' \\(one of synthetic, bag, live\\)"):
+        graph_plan("synth")
+    with pytest.raises(LaunchError, match="the bag source needs a bag directory"):
+        graph_plan("bag", bag="")
+    (tmp_path / "bag").mkdir()
+    (tmp_path / "bag" / "metadata.yaml").write_text("")
+    (tmp_path / "workcell.yaml").write_text(PARAMS_FILE.read_text().replace("    body:\n", "    nobody:\n"))
+    (tmp_path / "body.yaml").write_text("subject: 1\n")
+    for bag in (tmp_path, tmp_path / "bag"):  # a synth directory, or its rosbag2 directory
+        gp = graph_plan("bag", bag=bag, base_env={})
+        assert gp.bag == tmp_path / "bag" and gp.params_file == tmp_path / "workcell.yaml"
+        assert {i.name for i in gp.instances} == {"player", "fusion", "tracker"} | {f"segmenter_kinect2_{k}" for k in (1, 2, 3, 4)}
+        assert dict(next(i for i in gp.instances if i.name == "tracker").params)["body_config"] == str(tmp_path / "body.yaml")
+    assert gp.env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST" and gp.env["MALLOC_MMAP_THRESHOLD_"] == "16777216"
+    assert graph_plan("live", base_env={"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}).env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") is None

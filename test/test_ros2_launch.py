@@ -122,6 +122,37 @@ def expected_nodes(source: str, params: Path = PARAMS) -> set[str]:
     return names
 
 
+def _stale(files: set[Path]) -> list[str]:
+    """Those of ``files`` still in /dev/shm that nobody owns now: a segment or port whose lock
+    file is not held (a port number is shared: another live process of this domain or machine
+    may own it again, and that is not ours to have left)."""
+    import fcntl
+
+    out = []
+    for lock in sorted(p for p in files if p.name.endswith("_el")):
+        base = lock.with_name(lock.name[:-3])
+        try:
+            fd = os.open(lock, os.O_RDONLY)
+        except FileNotFoundError:
+            out += [str(p) for p in (base, base.with_name(f"sem.{base.name}_mutex")) if p.exists()]
+            continue
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            continue  # held: a live owner
+        else:
+            out += [str(p) for p in (base, lock) if p.exists()]
+            fcntl.flock(fd, fcntl.LOCK_UN)
+        finally:
+            os.close(fd)
+    return out
+
+
+def assert_no_shm_left(run: Launch) -> None:
+    left = _stale({p for files in run.owned.values() for p in files})
+    assert not left, f"Fast DDS files of our processes left in /dev/shm: {left}"
+
+
 def assert_clean_stop(run: Launch, code: int, n_nodes: int) -> None:
     """launch exited 0, every node process 'finished cleanly', nothing escalated, no file of
     ours left in /dev/shm."""
@@ -134,8 +165,7 @@ def assert_clean_stop(run: Launch, code: int, n_nodes: int) -> None:
     assert sorted(map(int, finished)) == sorted(run.pids().values()), text[-6000:]
     for bad in ("escalating to", "Traceback", "took more than", "DeprecationWarning", "deprecated"):
         assert bad not in text, f"{bad!r} in the launch output:\n{text[-6000:]}"
-    left = sorted(str(p) for files in run.owned.values() for p in files if p.exists())
-    assert not left, f"Fast DDS files of our processes left in /dev/shm: {left}"
+    assert_no_shm_left(run)
 
 
 def stamps_s(msgs_: list) -> np.ndarray:
@@ -338,5 +368,4 @@ def test_sigterm_to_launch_stops_every_node(prefix, tmp_path, when):
         time.sleep(0.1)
     alive = [p for p in pids if Path(f"/proc/{p}").exists()]
     assert not alive, f"nodes still running after launch's SIGTERM: {alive}"
-    left = sorted(str(p) for files in run.owned.values() for p in files if p.exists())
-    assert not left, f"Fast DDS files of our processes left in /dev/shm: {left}"
+    assert_no_shm_left(run)
