@@ -3,7 +3,9 @@
 The graph is data: :data:`NODES` lists every node as a :class:`NodeSpec`. A source (the
 synthetic workcell or the bag player) is chosen on the command line; the algorithm nodes are
 started when their module ``fivesix_tracking.nodes.<module>`` exists, with one log line
-naming each that does not exist yet. ``launch/workcell.launch.py`` reads the same list.
+naming each that does not exist yet. :func:`graph_plan` turns a source, a bag and a params file
+into the run (nodes, per-node parameters, environment); ``launch/workcell.launch.py`` runs the
+same plan, so ``ros2 launch`` and ``fivesix launch`` start the same graph.
 
 By default every node runs in its own process (``python -m fivesix_tracking.nodes.<module>
 --ros-args -r __node:=<name> --params-file F [-p k:=v]``), the layout ROS_NOTES measured best

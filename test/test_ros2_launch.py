@@ -177,7 +177,8 @@ def assert_on_frame_grid(t: np.ndarray, period: float = 0.2) -> None:
     the data's stamps; a loaded machine drops late frames, never shifts one."""
     gaps = np.diff(np.sort(t))
     assert len(gaps) and np.all(gaps > 0.95 * period), gaps
-    assert np.allclose(gaps / period, np.round(gaps / period), atol=0.1), gaps
+    # the cameras stamp with a few tens of ms of jitter (synth/timing.py); a dropped frame is a whole period
+    assert np.allclose(gaps / period, np.round(gaps / period), atol=0.3), gaps
 
 
 def wait_for_graph(probe: Probe, run: Launch, names: set[str], joints: list, n_joints: int) -> None:

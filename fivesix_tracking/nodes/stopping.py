@@ -19,7 +19,9 @@ A node process goes through four phases, and a stop signal does what fits each:
   SIGINT it received, and a supervisor signals only the launch process), so a second signal is
   not a reason to abandon the clean stop.
 
-The first signal also starts a watchdog: a clean stop that has not ended within
+The C-level signal handler also writes the signal to a pipe (``signal.set_wakeup_fd``) that a
+listener thread reads, so a main thread stuck in a C call (where Python handlers cannot run)
+does not keep the stop from starting. The first signal also starts a watchdog: a clean stop that has not ended within
 :data:`GRACE_S` ends the process with code 1 after removing this process's own Fast DDS
 shared-memory files (a process that exits without destroying its participant leaves about 70 MB in
 ``/dev/shm``; ROS_NOTES). ``PR_SET_PDEATHSIG`` asks the kernel for a SIGTERM when the parent
@@ -149,10 +151,16 @@ _finished = threading.Event()
 _left_starting = threading.Event()
 
 
-def _handler(signum: int, _frame: Any) -> None:
-    if _state.signum is not None:
-        return  # a duplicate (terminal + launcher), or impatience: the clean stop goes on
-    _state.signum = signum
+_once = threading.Lock()
+
+
+def _on_signal(signum: int) -> None:
+    """The first stop signal (from the Python handler in the main thread, or from the listener
+    thread when the main thread is stuck in a C call and cannot run Python handlers)."""
+    with _once:
+        if _state.signum is not None:
+            return  # a duplicate (terminal + launcher), or impatience: the clean stop goes on
+        _state.signum = signum
     _state.event.set()
     if _state.phase == "importing":
         try:
@@ -162,6 +170,39 @@ def _handler(signum: int, _frame: Any) -> None:
             pass
         os._exit(0)  # nothing of ROS exists yet: nothing to clean up
     threading.Thread(target=_watchdog, name="stop-watchdog", daemon=True).start()
+
+
+def _handler(signum: int, _frame: Any) -> None:
+    _on_signal(signum)
+
+
+def _listen(fd: int) -> None:
+    """Read the signal numbers ``signal.set_wakeup_fd`` writes from C, whatever the main
+    thread is doing."""
+    while True:
+        try:
+            data = os.read(fd, 64)
+        except InterruptedError:
+            continue
+        except OSError:
+            return
+        if not data:
+            return
+        for signum in data:
+            if signum in SIGNALS:
+                _on_signal(signum)
+
+
+def _start_listener() -> None:
+    r, w = os.pipe()
+    os.set_blocking(w, False)
+    try:
+        signal.set_wakeup_fd(w, warn_on_full_buffer=False)
+    except (ValueError, OSError):  # not the main thread
+        os.close(r)
+        os.close(w)
+        return
+    threading.Thread(target=_listen, args=(r,), name="stop-listener", daemon=True).start()
 
 
 def exit_process(code: int) -> None:
@@ -193,6 +234,8 @@ def install(phase: str = "starting", label: str | None = None) -> None:
         return
     _state.previous = {s: signal.signal(s, _handler) for s in SIGNALS}
     _state.installed = True
+    if phase == "importing":  # a node's own process: it keeps these handlers for its life
+        _start_listener()
     try:
         ctypes.CDLL("libc.so.6").prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
     except (OSError, AttributeError):  # not Linux/glibc
