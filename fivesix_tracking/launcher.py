@@ -419,6 +419,10 @@ def _child_setup() -> None:  # pragma: no cover - runs in the child between fork
         ctypes.CDLL("libc.so.6").prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
     except (OSError, AttributeError):
         pass
+    # blocked (the mask survives exec) until the node's handlers are in (nodes/stopping.py
+    # unblocks them): a stop in the interpreter's first moments waits for them, pending,
+    # instead of killing the node half-started
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
 
 
 class ProcessGraph:

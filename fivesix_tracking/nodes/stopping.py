@@ -236,6 +236,9 @@ def install(phase: str = "starting", label: str | None = None) -> None:
     _state.installed = True
     if phase == "importing":  # a node's own process: it keeps these handlers for its life
         _start_listener()
+    # `fivesix launch` starts its nodes with the two blocked: a signal that came before this
+    # point is pending, and is handled now
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, SIGNALS)
     try:
         ctypes.CDLL("libc.so.6").prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
     except (OSError, AttributeError):  # not Linux/glibc
