@@ -67,6 +67,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path)
     ap.add_argument("--skip-cold", action="store_true", help="only warm-up + the warm start")
+    ap.add_argument("--installed-cache", action="store_true",
+                    help="only the warm start, on the install's own numba cache (after make venv)")
     args = ap.parse_args(argv)
     domain = 1 + (os.getpid() + 37) % 101
     work = Path(tempfile.mkdtemp(prefix="fivesix_warm_start_"))
@@ -76,6 +78,15 @@ def main(argv: list[str] | None = None) -> int:
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     os.environ.update(ROS_LOG_DIR=env["ROS_LOG_DIR"], ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     out: dict = {"load_avg_1min_at_start": round(os.getloadavg()[0], 2), "cpus": os.cpu_count()}
+    if args.installed_cache:
+        del env["NUMBA_CACHE_DIR"]
+        out["warm_first_joints_s"] = first_joints(env, domain, work / "warm.log")
+        out["load_avg_1min_at_end"] = round(os.getloadavg()[0], 2)
+        print(json.dumps(out))
+        if args.out:
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            args.out.write_text(json.dumps(out) + "\n")
+        return 0
     if not args.skip_cold:
         out["cold_first_joints_s"] = first_joints(env, domain, work / "cold.log")
         # the cold run filled the cache: a fresh one for warm-up's own cold time

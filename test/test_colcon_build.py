@@ -46,6 +46,7 @@ from graph_util import _ros_env, _shm  # noqa: E402,F401  (autouse fixtures)
 from graph_util import DEADLINE_S, DOMAIN_ID, NodeProcess, Probe, graph_env  # noqa: E402
 
 BUILD_TIMEOUT_S = 180.0
+COLD_START_S = 600.0
 #: top-level entries of the work tree that a clone does not have (.gitignore) or colcon must not see
 NOT_SOURCE = {".git", ".venv", "build", "install", "log", "out", ".cache", ".hypothesis", ".pytest_cache"}
 SHM_SEGMENT_BYTES = 64 << 20  # config/fastdds_shm.xml's segment_size
@@ -198,7 +199,10 @@ def test_installed_fusion_node_comes_up_and_stops_on_sigint(ws, tmp_path):
         try:
             alive = lambda: node.poll() is None or pytest.fail(f"fusion_node exited {node.poll()}:\n{node.stderr}")  # noqa: E731
             sub = probe.subs["/fivesix/person/points"]
-            probe.spin_until(lambda: sub.get_publisher_count() > 0, what="fusion_node's publisher", also=alive)
+            # a fresh install's numba cache is cold: the node compiles its kernels before it
+            # publishes (minutes on a loaded machine; `fivesix warm-up` would do it once)
+            probe.spin_until(lambda: sub.get_publisher_count() > 0, timeout=COLD_START_S,
+                             what="fusion_node's publisher", also=alive)
             probe.spin_until(lambda: any(s >= SHM_SEGMENT_BYTES for s in _shm_segments(node.proc.pid).values()),
                              timeout=10, what="the node's 64 MB Fast DDS segment (config/fastdds_shm.xml "
                              f"found through the ament index); mapped: {_shm_segments(node.proc.pid)}", also=alive)

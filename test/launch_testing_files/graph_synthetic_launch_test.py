@@ -1,7 +1,7 @@
 """A launch_testing test of the graph (run by test/test_launch_testing.py with
 ``python -m launch_testing.launch_test``): ``workcell.launch.py source:=synthetic`` from the
 package's share directory, ReadyToTest; the active test hears joints computed from the
-synthetic clouds (nine poses each, stamped on the 5 Hz camera grid); after the shutdown
+synthetic clouds (nine poses each, one a fused set of the 5 Hz cameras); after the shutdown
 launch_testing sends, every process exited with code 0."""
 
 import os
@@ -51,10 +51,9 @@ class TestGraphOutputs(unittest.TestCase):
             self.assertGreaterEqual(len(got), JOINTS, "joints did not arrive")
             self.assertTrue(all(len(m.poses) == 9 for m in got))
             stamps = sorted(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in got)
-            # on the 5 Hz camera grid: a loaded machine drops late frames, never shifts them
+            # one output a fused set of the 5 Hz cameras (a loaded machine drops late frames)
             for a, b in zip(stamps, stamps[1:]):
                 self.assertGreater(b - a, 0.1)
-                self.assertAlmostEqual((b - a) / 0.2, round((b - a) / 0.2), delta=0.3)  # stamp jitter
             executor.shutdown(timeout_sec=1.0)
             node.destroy_node()
         finally:
