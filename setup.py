@@ -1,3 +1,4 @@
+import os
 from glob import glob
 
 from setuptools import find_packages, setup
@@ -14,7 +15,8 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
-        ("share/" + package_name + "/config", glob("config/*")),
+        ("share/" + package_name + "/config", [f for f in glob("config/*") if os.path.isfile(f)]),
+        ("share/" + package_name + "/config/rigs", glob("config/rigs/*.yaml")),
         ("share/" + package_name + "/launch", glob("launch/*.py")),
     ],
     package_data={package_name + ".data": ["*.yaml"]},

@@ -44,7 +44,7 @@ def _progress(label: str):
 
 
 def cmd_synth(args: argparse.Namespace) -> int:
-    from .synth.dataset import ACTIONS, DatasetError, dataset, sequence
+    from .synth.dataset import DatasetError, named_dataset, sequence
     from .synth.output import write_sequence
     from .synth.rig import RigError, default_rig, load_rig
     from .synth.workcell import Workcell
@@ -52,10 +52,9 @@ def cmd_synth(args: argparse.Namespace) -> int:
     try:
         rig = load_rig(args.rig) if args.rig else default_rig()
         if args.dataset:
-            if args.dataset != "5six":
-                print(f"fivesix synth: unknown dataset {args.dataset!r} (only '5six')", file=sys.stderr)
-                return 2
-            seqs = dataset(fps=args.fps, subjects=args.subjects, actions=args.actions, seed=args.seed or 0)
+            # --dataset 5six | motions (issue 11: the procedural motions, --clips a subset)
+            seqs = named_dataset(args.dataset, fps=args.fps, subjects=args.subjects, actions=args.actions,
+                                 clips=args.clips, seed=args.seed or 0)
         else:
             seqs = [sequence(args.subject, args.action, fps=args.fps, seed=args.seed, motion_csv=args.motion,
                              n_frames=args.frames)]
@@ -74,6 +73,8 @@ def cmd_synth(args: argparse.Namespace) -> int:
         wc = Workcell(seq, rig)
         s = write_sequence(wc, target, points=not args.no_points and not (args.dataset and not args.points),
                            progress=_progress(seq.name))
+        if hasattr(seq.motion, "write_csv"):  # a procedural clip: its motion as a motion CSV too
+            seq.motion.write_csv(target / "motion.csv")
         summaries.append(s)
         if not args.json:
             mb = s["bag_bytes"] / 1e6
@@ -178,27 +179,29 @@ def cmd_launch(args: argparse.Namespace) -> int:
 def _eval_datas(args, progress_label=True):
     """The detected sequences an eval asks for: bags, or the synthetic dataset (cached)."""
     from .evaluation import FusedCache, detect_bag, detect_sequence
-    from .synth.dataset import dataset
+    from .synth.dataset import named_dataset
+    from .synth.rig import load_rig
 
     cams = [f"kinect2_{k}" for k in args.cameras] if args.cameras else None
     if args.bags:
         return [detect_bag(b, cams) for b in args.bags]
-    seqs = dataset(fps=args.fps, subjects=args.subjects, actions=args.actions)
+    rig = load_rig(args.rig) if args.rig else None  # --rig: render the dataset with these cameras
+    seqs = named_dataset(args.dataset, fps=args.fps, subjects=args.subjects, actions=args.actions, clips=args.clips)
     if args.frames:
         for s in seqs:
             s.n_frames = min(s.n_frames, args.frames)
     cache = FusedCache(args.cache) if args.cache else None
     out = []
     for seq in seqs:
-        key = cache.key(seq, cams, None) if cache else None
+        key = cache.key(seq, cams, None, rig=rig) if cache else None
         d = cache.load(key) if cache else None
         if d is not None and d.arm_surface is None:  # cached before containment: render the truth only
             from .containment import arm_surface_sequence
 
-            d.arm_surface = arm_surface_sequence(seq)
+            d.arm_surface = arm_surface_sequence(seq, rig)
             cache.save(key, d)
         if d is None:
-            d = detect_sequence(seq, cameras=cams, progress=_progress(seq.name) if progress_label else None)
+            d = detect_sequence(seq, rig, cameras=cams, progress=_progress(seq.name) if progress_label else None)
             if cache:
                 cache.save(key, d)
         out.append(d)
@@ -209,17 +212,29 @@ def cmd_eval(args: argparse.Namespace) -> int:
     from .evaluation import score, track_sequence
     from .tracker.profiles import TrackerConfigError
 
-    if not args.bags and not args.dataset:
-        print("fivesix eval: give bag directories or --dataset 5six", file=sys.stderr)
-        return 2
-    if args.dataset and args.dataset != "5six":
-        print(f"fivesix eval: unknown dataset {args.dataset!r} (only '5six')", file=sys.stderr)
-        return 2
-    if args.stage == "detection":
-        from .evaluation import detection_scores
+    from .synth.dataset import DATASETS, DatasetError
+    from .synth.rig import RigError, load_rig
 
-        print(json.dumps(detection_scores(args), indent=1) if args.json else detection_scores(args, text=True))
-        return 0
+    if not args.bags and not args.dataset:
+        print("fivesix eval: give bag directories or --dataset 5six|motions", file=sys.stderr)
+        return 2
+    if args.dataset and args.dataset not in DATASETS:
+        print(f"fivesix eval: unknown dataset {args.dataset!r} (one of {', '.join(DATASETS)})", file=sys.stderr)
+        return 2
+    if args.rig and args.bags:
+        print("fivesix eval: --rig renders a --dataset; a bag directory brings its own rig", file=sys.stderr)
+        return 2
+    try:
+        if args.rig:
+            load_rig(args.rig)  # a bad rig fails before any rendering
+        if args.stage == "detection":
+            from .evaluation import detection_scores
+
+            print(json.dumps(detection_scores(args), indent=1) if args.json else detection_scores(args, text=True))
+            return 0
+    except (RigError, DatasetError) as e:
+        print(f"fivesix eval: {e}", file=sys.stderr)
+        return 2
     overrides = {}
     if args.particles is not None:
         overrides["particles"] = args.particles
@@ -233,7 +248,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         if args.grid:
             return _grid(args, datas)
         outs = [track_sequence(d, args.profile, **overrides) for d in datas]
-    except TrackerConfigError as e:
+    except (TrackerConfigError, DatasetError) as e:
         print(f"fivesix eval: {e}", file=sys.stderr)
         return 2
     result = score(datas, outs, {"latency_s": args.latency, "horizon_s": args.horizon})
@@ -286,14 +301,17 @@ def _print_eval(r: dict) -> None:
               f"predicted {_fmt(r['containment_predicted'], '.4f')} at {d['horizon_s']:g} s (radius "
               f"{_fmt(r['envelope_radius_predicted_mm'], '.0f')} mm{', fallback' if d['fallback'] else ''}), "
               f"latency {d['latency_s']:g} s")
-    for key in ("per_joint", "per_action", "per_subject"):
+    keys = ["per_joint", "per_action", "per_subject", "per_category"]
+    if r.get("per_category"):
+        keys.append("per_sequence")  # the procedural motions: each clip
+    for key in keys:
         for name, v in r.get(key, {}).items():
-            print(f"  {key[4:]:7s} {name:12s} A@10cm {_fmt(v['accuracy_10cm'], '.4f')}  "
+            print(f"  {key[4:]:8s} {name:18s} A@10cm {_fmt(v['accuracy_10cm'], '.4f')}  "
                   f"E {_fmt(v['mean_error_mm'], '6.1f')} mm  miss {_fmt(v['miss_rate'], '.4f')}")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .synth.dataset import ACTIONS
+    from .synth.dataset import ACTIONS, MOTION_CLIPS
     from .synth.subjects import SUBJECTS
 
     p = argparse.ArgumentParser(prog="fivesix", description="fivesix_tracking: multi-Kinect arm tracking.")
@@ -302,7 +320,10 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("synth", help="render synthetic workcell sequences to rosbag2 (mcap)")
     s.add_argument("--subject", type=int, choices=sorted(SUBJECTS))
     s.add_argument("--action", type=int, choices=ACTIONS)
-    s.add_argument("--dataset", help="render a whole dataset ('5six') into OUT/<sequence>/")
+    s.add_argument("--dataset", help="render a whole dataset ('5six', or 'motions': the procedural motions) into "
+                                     "OUT/<sequence>/")
+    s.add_argument("--clips", type=lambda t: _parse_ids(t, tuple(range(1, MOTION_CLIPS + 1)), "clip"),
+                   help="with --dataset motions: e.g. 1-13")
     s.add_argument("--subjects", type=lambda t: _parse_ids(t, tuple(SUBJECTS), "subject"),
                    help="with --dataset: e.g. 1-3")
     s.add_argument("--actions", type=lambda t: _parse_ids(t, ACTIONS, "action"), help="with --dataset: e.g. 1,5")
@@ -319,7 +340,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     e = sub.add_parser("eval", help="run detection and tracking on bags or the synthetic dataset and score it")
     e.add_argument("bags", nargs="*", help="sequence directories written by fivesix synth (bag/ + groundtruth.csv)")
-    e.add_argument("--dataset", help="'5six': render the synthetic dataset in memory (no bag written)")
+    e.add_argument("--dataset", help="'5six' or 'motions' (the procedural motions): render the dataset in memory "
+                                     "(no bag written)")
+    e.add_argument("--clips", type=lambda t: _parse_ids(t, tuple(range(1, MOTION_CLIPS + 1)), "clip"),
+                   help="with --dataset motions: e.g. 1-13")
+    e.add_argument("--rig", help="with --dataset: render it with this rig file (e.g. config/rigs/three_cameras.yaml)")
     e.add_argument("--subjects", type=lambda t: _parse_ids(t, tuple(SUBJECTS), "subject"))
     e.add_argument("--actions", type=lambda t: _parse_ids(t, ACTIONS, "action"))
     e.add_argument("--profile", default="seed", choices=("seed", "default"))
@@ -394,7 +419,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.cmd == "synth" and not args.dataset and args.motion is None and (args.subject is None or args.action is None):
-        print("fivesix synth: give --subject and --action, or --motion CSV, or --dataset 5six", file=sys.stderr)
+        print("fivesix synth: give --subject and --action, or --motion CSV, or --dataset 5six|motions", file=sys.stderr)
         return 2
     return int(args.func(args) or 0)
 

@@ -107,8 +107,7 @@ def detect_sequence_variants(seq, camera_sets: list, rig=None, detection: dict |
         stage = pipe.times.ms()
         stage["render"] = round(1000.0 * wc.render_s / max(len(gt), 1), 2)
         datas.append(SequenceData(
-            name=seq.name, groups={"subject": seq.meta.get("subject"), "action": seq.meta.get("action"),
-                                   "sequence": seq.name},
+            name=seq.name, groups=sequence_groups(seq),
             fps=seq.fps, t0_ns=EPOCH_NS,
             set_stamps=np.array([s.stamp_ns for s in out], dtype=np.int64),
             clouds=[s.points for s in out], cameras_in_set=[s.cameras for s in out],
@@ -119,6 +118,27 @@ def detect_sequence_variants(seq, camera_sets: list, rig=None, detection: dict |
             singles={c: [s.singles.get(c, np.zeros((0, 3), np.float32)) for s in out] for c in pipe.cameras}
             if singles else {}, arm_surface=surface))
     return datas
+
+
+def sequence_groups(seq) -> dict:
+    """The metric groups of a synthetic sequence: subject and action (5six), category (the
+    procedural motions) and the sequence's name (per_subject, per_action, per_category,
+    per_sequence in the summaries; a None group is left out)."""
+    return {"subject": seq.meta.get("subject"), "action": seq.meta.get("action"),
+            "category": seq.meta.get("category"), "sequence": seq.name}
+
+
+def rig_signature(rig) -> str | None:
+    """A short hash of a rig's cameras (names, serials, poses, intrinsics) for cache keys;
+    None for the default rig."""
+    if rig is None:
+        return None
+    h = hashlib.sha1()
+    for c in rig:
+        h.update(repr((c.name, c.serial, np.round(c.T_world_cam, 6).tolist(), c.near,
+                       tuple(round(float(x), 4) for x in (c.intrinsics.fx, c.intrinsics.fy, c.intrinsics.cx,
+                                                         c.intrinsics.cy)))).encode())
+    return h.hexdigest()[:12]
 
 
 @dataclass(frozen=True)
@@ -260,9 +280,12 @@ class FusedCache:
             h.update(p.read_bytes())
         return h.hexdigest()[:12]
 
-    def key(self, seq, cameras, detection, singles: bool = False) -> str:
-        h = hashlib.sha1(repr((seq.name, seq.seed, seq.fps, seq.n_frames, sorted(cameras or []),
-                               sorted((detection or {}).items()), singles, self.code_hash())).encode())
+    def key(self, seq, cameras, detection, singles: bool = False, rig=None) -> str:
+        """The cache key; ``rig`` (a list of SimCamera, None: the default rig) is part of it."""
+        parts = (seq.name, seq.seed, seq.fps, seq.n_frames, sorted(cameras or []),
+                 sorted((detection or {}).items()), singles, self.code_hash())
+        sig = rig_signature(rig)
+        h = hashlib.sha1(repr(parts if sig is None else parts + (sig,)).encode())
         return f"{seq.name}-{h.hexdigest()[:16]}"
 
     def load(self, key: str) -> SequenceData | None:
@@ -373,6 +396,9 @@ def summarise_detection(rows: list[dict]) -> dict:
     out = block(rows)
     actions = sorted({r["groups"].get("action") for r in rows if r["groups"].get("action") is not None})
     out["per_action"] = {str(a): block([r for r in rows if r["groups"].get("action") == a]) for a in actions}
+    cats = sorted({r["groups"].get("category") for r in rows if r["groups"].get("category") is not None})
+    if cats:
+        out["per_category"] = {c: block([r for r in rows if r["groups"].get("category") == c]) for c in cats}
     return out
 
 
@@ -384,7 +410,7 @@ def detection_scores_sequence(seq, rig=None, cameras=None, progress=None) -> lis
     cams = _camera_configs_for(wc)
     pipe = DetectionPipeline(cams, fps=seq.fps, use=cameras, keep_segmentation=True)
     scorer = DetectionScorer({c.name: c.T_world_cam for c in wc.rig})
-    groups = {"subject": seq.meta.get("subject"), "action": seq.meta.get("action")}
+    groups = sequence_groups(seq)
 
     def frames():
         for f in wc.frames():
@@ -403,21 +429,25 @@ def detection_scores_sequence(seq, rig=None, cameras=None, progress=None) -> lis
     return scorer.rows
 
 
-def detection_scores_bag(seq_dir, cameras=None) -> list[dict]:
+def detection_scores_bag(seq_dir, cameras=None, warn=None) -> list[dict]:
     """Detection scores of a sequence directory from ``fivesix synth``: the ground-truth labels and
-    depth are read from the bag's /groundtruth topics. The true extrinsics are not in the bag:
-    for the default camera names the default rig's rendering poses are used, otherwise the
-    configured (calibrated) ones stand in (and fused_within then includes calibration error)."""
+    depth are read from the bag's /groundtruth topics, the cameras' true (rendering) poses from
+    ``truth.yaml`` beside ``workcell.yaml``. A directory without it (written before truth.yaml
+    existed) is scored with the calibrated poses of workcell.yaml, so fused_within then includes
+    the calibration error; ``warn`` (a callable taking a line) is told so."""
     from .bag.reader import open_bag
-    from .synth.rig import default_rig
+    from .synth.output import read_truth_yaml
 
     d = Path(seq_dir)
     bag = d / "bag" if (d / "bag").is_dir() else d
     root = bag.parent if bag != d else d
     cams = load_cameras(root / "workcell.yaml")
     pipe = DetectionPipeline(cams, fps=5.0, use=cameras, keep_segmentation=True)
-    T = {c.name: c.T_world_cam for c in cams}
-    truth = {c.name: c.T_world_cam for c in default_rig()} if {c.name for c in cams} <= {c.name for c in default_rig()} else T
+    truth = {c.name: c.T_world_cam for c in cams}
+    if (root / "truth.yaml").exists():
+        truth.update(read_truth_yaml(root / "truth.yaml"))
+    elif warn is not None:
+        warn(f"{root}: no truth.yaml (rendering extrinsics); scoring with the calibrated poses of workcell.yaml")
     scorer = DetectionScorer(truth, keep=None)
     gt: dict[tuple[str, int], dict] = {}
     intr: dict[str, Any] = {}
@@ -443,18 +473,23 @@ def detection_scores_bag(seq_dir, cameras=None) -> list[dict]:
 
 def detection_scores(args, text: bool = False):
     """``fivesix eval --stage detection``: the summary dict, or its text form."""
-    from .synth.dataset import dataset
+    import sys
+
+    from .synth.dataset import named_dataset
+    from .synth.rig import load_rig
 
     cams = [f"kinect2_{k}" for k in args.cameras] if args.cameras else None
     rows: list[dict] = []
     if args.bags:
         for b in args.bags:
-            rows += detection_scores_bag(b, cams)
+            rows += detection_scores_bag(b, cams, warn=lambda m: print(f"fivesix eval: {m}", file=sys.stderr))
     else:
-        for seq in dataset(fps=args.fps, subjects=args.subjects, actions=args.actions):
+        rig = load_rig(args.rig) if getattr(args, "rig", None) else None
+        for seq in named_dataset(args.dataset or "5six", fps=args.fps, subjects=args.subjects, actions=args.actions,
+                                 clips=getattr(args, "clips", None)):
             if args.frames:
                 seq.n_frames = min(seq.n_frames, args.frames)
-            rows += detection_scores_sequence(seq, cameras=cams)
+            rows += detection_scores_sequence(seq, rig=rig, cameras=cams)
     s = summarise_detection(rows)
     if not text:
         return s
@@ -462,9 +497,10 @@ def detection_scores(args, text: bool = False):
              f"arm surface covered {_f(s['arm_surface_coverage'])}"]
     for c, v in s["cameras"].items():
         lines.append(f"  {c}: IoU {_f(v.get('iou'))}  precision {_f(v.get('precision'))}  recall {_f(v.get('recall'))}")
-    for a, v in s["per_action"].items():
-        ious = " ".join(f"{c[-1]}:{_f(x.get('iou'), '.3f')}" for c, x in v["cameras"].items())
-        lines.append(f"  action {a}: IoU {ious}  within 3 cm {_f(v['fused_within_3cm'])}")
+    for key, label in (("per_action", "action"), ("per_category", "category")):
+        for a, v in s.get(key, {}).items():
+            ious = " ".join(f"{c[-1]}:{_f(x.get('iou'), '.3f')}" for c, x in v["cameras"].items())
+            lines.append(f"  {label} {a}: IoU {ious}  within 3 cm {_f(v['fused_within_3cm'])}")
     return "\n".join(lines)
 
 

@@ -70,6 +70,52 @@ def sequence(subject: int | None = None, action: int | None = None, *, fps: floa
 
 
 def dataset(fps: float = 5.0, subjects=None, actions=None, seed: int = 0) -> list[Sequence]:
+    """The 5six sequences of ``subjects`` x ``actions`` (default: all thirty)."""
     subjects = sorted(SUBJECTS) if subjects is None else list(subjects)
     actions = list(ACTIONS) if actions is None else list(actions)
     return [sequence(s, a, fps=fps, seed=sequence_seed(s, a, seed)) for s in subjects for a in actions]
+
+
+# -- the procedural motions dataset (issue 11) ------------------------------------------------------
+
+MOTION_CLIPS = 52  # four clips of each of the 13 categories of synth.procedural
+DATASETS = ("5six", "motions")
+
+
+def motion_sequence(spec, fps: float = 5.0) -> Sequence:
+    """A :class:`Sequence` of one procedural clip (:class:`~.procedural.ClipSpec`): the clip's own
+    person, the gown (colour segmentation: the person stands in the first frame, so there is no
+    empty background to learn), its duration at ``fps``."""
+    from .procedural import procedural_motion
+
+    if fps <= 0:
+        raise DatasetError(f"fps must be positive, got {fps}")
+    m = procedural_motion(spec)
+    n = int(np.floor(m.duration * fps + 1e-9)) + 1
+    return Sequence(m.subject, m, n, fps=fps, street_clothes=False, seed=spec.seed, name=m.name,
+                    meta={"subject": None, "action": None, "category": m.category, "clip": m.name, "fps": fps,
+                          "height": spec.height})
+
+
+def motions_dataset(fps: float = 5.0, clips=None, seed: int = 0, n_clips: int = MOTION_CLIPS) -> list[Sequence]:
+    """The seeded procedural motions dataset: ``n_clips`` clips (``clips``: 1-based indices of a
+    subset), each a :func:`motion_sequence`. Raises DatasetError for an index out of range."""
+    from .procedural import clip_specs
+
+    specs = clip_specs(n_clips, seed)
+    idx = list(range(1, n_clips + 1)) if clips is None else list(clips)
+    bad = [i for i in idx if not 1 <= i <= n_clips]
+    if bad:
+        raise DatasetError(f"unknown clip(s) {bad}; the motions dataset has clips 1-{n_clips}")
+    return [motion_sequence(specs[i - 1], fps) for i in idx]
+
+
+def named_dataset(name: str, fps: float = 5.0, subjects=None, actions=None, clips=None,
+                  seed: int = 0) -> list[Sequence]:
+    """``--dataset NAME``: '5six' (subjects x actions) or 'motions' (clips). Raises DatasetError
+    for another name."""
+    if name == "5six":
+        return dataset(fps=fps, subjects=subjects, actions=actions, seed=seed)
+    if name == "motions":
+        return motions_dataset(fps=fps, clips=clips, seed=seed)
+    raise DatasetError(f"unknown dataset {name!r}; expected one of {', '.join(DATASETS)}")

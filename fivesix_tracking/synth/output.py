@@ -5,6 +5,7 @@ Layout of ``--out DIR`` for one sequence::
     DIR/bag/                 rosbag2 directory (metadata.yaml + .mcap)
     DIR/groundtruth.csv      t, nine joints' xyz, nine observed flags (one row per frame)
     DIR/workcell.yaml        the params file: perturbed extrinsics, segmentation mode
+    DIR/truth.yaml           the rendering (true) extrinsics of every camera, for detection scoring
     DIR/body.yaml            the subject's measured body (for the seed profile; ~2 cm error)
 """
 
@@ -31,6 +32,50 @@ def workcell_config(wc: Workcell) -> dict[str, dict]:
     mode = "background" if wc.seq.street_clothes else "colour"
     return {c.name: camera_entry(ext[c.name], base_name=c.name, near=c.near, segmentation=mode)
             for c in wc.rig}
+
+
+TRUTH_KEY = "rendering_extrinsics"
+
+
+def write_truth_yaml(path: str | Path, rig) -> None:
+    """Write the rig's rendering (true) extrinsics, camera (IR optical) -> workcell, as
+    ``rendering_extrinsics: {name: {translation: [x, y, z], rotation: [qx, qy, qz, qw]}}``."""
+    from ..transforms import matrix_to_quat
+
+    cams = {}
+    for c in rig:
+        q = matrix_to_quat(c.T_world_cam[:3, :3])
+        cams[c.name] = {"translation": [round(float(x), 9) for x in c.T_world_cam[:3, 3]],
+                        "rotation": [round(float(x), 12) for x in q], "serial": c.serial, "near": bool(c.near)}
+    text = ("# Ground truth of a synthetic sequence: the poses the cameras were rendered from (camera ->\n"
+            "# workcell). workcell.yaml beside it holds the calibrated ones (about 5 mm / 0.3 deg off).\n")
+    Path(path).write_text(text + yaml.safe_dump({TRUTH_KEY: cams}, sort_keys=False, default_flow_style=None))
+
+
+def read_truth_yaml(path: str | Path) -> dict[str, np.ndarray]:
+    """{camera: 4x4 T_world_cam} from a truth.yaml. Raises ValueError naming the path and the
+    problem for a missing file or a malformed entry."""
+    from ..transforms import from_translation_quat
+
+    p = Path(path)
+    try:
+        doc = yaml.safe_load(p.read_text())
+    except (OSError, yaml.YAMLError) as e:
+        raise ValueError(f"{p}: cannot read the rendering extrinsics: {e}") from None
+    cams = doc.get(TRUTH_KEY) if isinstance(doc, dict) else None
+    if not isinstance(cams, dict) or not cams:
+        raise ValueError(f"{p}: expected a non-empty '{TRUTH_KEY}' mapping")
+    out = {}
+    for name, e in cams.items():
+        try:
+            t = np.asarray(e["translation"], dtype=float).reshape(3)
+            q = np.asarray(e["rotation"], dtype=float).reshape(4)
+        except (KeyError, TypeError, ValueError):
+            raise ValueError(f"{p}: {TRUTH_KEY}.{name}: expected translation [3] and rotation [4]") from None
+        if not (np.isfinite(t).all() and np.isfinite(q).all()) or abs(np.linalg.norm(q) - 1.0) > 1e-3:
+            raise ValueError(f"{p}: {TRUTH_KEY}.{name}: non-finite values or not a unit quaternion")
+        out[str(name)] = from_translation_quat(t, q)
+    return out
 
 
 def gt_row(f: WorkcellFrame) -> list:
@@ -68,6 +113,7 @@ def write_sequence(wc: Workcell, out: str | Path, *, points: bool = True, progre
     header = (f"# fivesix_tracking workcell parameters for the synthetic sequence {wc.seq.name}\n"
               "# Extrinsics are the calibrated ones (about 5 mm / 0.3 deg off the rendering truth).\n")
     write_workcell_yaml(out / "workcell.yaml", workcell_config(wc), header=header)
+    write_truth_yaml(out / "truth.yaml", wc.rig)
     (out / "body.yaml").write_text(yaml.safe_dump(measured_body(wc), sort_keys=False))
     t0 = time.perf_counter()
     render0 = wc.render_s

@@ -82,8 +82,15 @@ def _vec(entry: dict, key: str, n: int, where: str) -> np.ndarray:
 
 
 def load_rig(path: str | Path) -> list[SimCamera]:
-    """Read a rig YAML (format in the module docstring). Raises RigError naming the path."""
+    """Read a rig YAML (format in the module docstring); a relative path that does not exist is
+    also looked for among the package's shipped files (``config/rigs/NAME.yaml`` works from any
+    directory). Raises RigError naming the path."""
     path = Path(path)
+    if not path.exists() and not path.is_absolute():
+        from ..shipped import shipped_file
+
+        shipped = shipped_file(str(path))
+        path = shipped if shipped is not None else path
     try:
         doc = yaml.safe_load(path.read_text())
     except FileNotFoundError:
@@ -119,3 +126,43 @@ def load_rig(path: str | Path) -> list[SimCamera]:
             raise RigError(f"{where}: 'intrinsics' must be a mapping of fx, fy, cx, cy")
         cams.append(SimCamera(name, serial, T, _intrinsics(calib, intr), calib, bool(e.get("near", True))))
     return cams
+
+
+def rig_params_text(rig: list[SimCamera], rig_file: str, base_text: str, seed: int = 11) -> str:
+    """The params file of a rig for the node graph: ``base_text`` (the shipped
+    ``config/workcell.yaml``) with its camera table replaced by the rig's cameras (calibrated
+    extrinsics: the rendering poses perturbed as ``fivesix synth`` does for sequence seed
+    ``seed``; 11 is subject 1, action 1), its per-camera segmenter blocks replaced by ones for
+    the rig's cameras (no pixel seed box: the robot segmentation is off where no seed region is
+    known; the background threshold by near / far), and a ``synthetic_workcell`` block naming
+    ``rig_file`` so ``fivesix launch --synthetic`` renders the same rig. Raises RigError when
+    ``base_text`` lacks the sections it replaces."""
+    from ..config import camera_entry
+    from .workcell import perturbed_extrinsics
+
+    lines = base_text.splitlines()
+    try:
+        a = next(i for i, ln in enumerate(lines) if ln.strip().startswith("cameras: ["))
+        b = next(i for i, ln in enumerate(lines) if i > a and ln.strip().startswith("# ---- segmenter"))
+        c = next(i for i, ln in enumerate(lines) if ln.startswith("# ---- per-camera segmenter values"))
+        d = next(i for i, ln in enumerate(lines) if i > c and ln.startswith("# ---- fusion"))
+    except StopIteration:
+        raise RigError("base params file lacks the camera table or the per-camera segmenter section") from None
+    ext = perturbed_extrinsics(rig, seed)
+    table = [f"    cameras: [{', '.join(c.name for c in rig)}]"]
+    for cam in rig:
+        e = camera_entry(ext[cam.name], base_name=cam.name, near=cam.near, segmentation="colour")
+        table += [f"    {cam.name}:", f"      base_name: {cam.name}",
+                  f"      translation: {e['translation']}   # camera -> workcell (m), calibrated",
+                  f"      rotation: {e['rotation']}   # unit quaternion x y z w",
+                  f"      near: {'true' if cam.near else 'false'}",
+                  "      segmentation: colour", ""]
+    per = ["# ---- per-camera segmenter values -----------------------------------------------------------",
+           "# background.threshold_mm: 100 for the near cameras, 50 for the far ones (thesis 3.2.1.2).", ]
+    for cam in rig:
+        per += [f"segmenter_{cam.name}:", "  ros__parameters:", "    segmenter:", "      detection:",
+                f"        background: {{threshold_mm: {100.0 if cam.near else 50.0}}}"]
+    per += ["", "# ---- the synthetic workcell renders this rig (fivesix launch --synthetic) ----------------",
+            "synthetic_workcell:", "  ros__parameters:", f"    rig: {rig_file}", ""]
+    out = lines[:a] + table + lines[b:c] + per + lines[d:]
+    return "\n".join(out) + "\n"
