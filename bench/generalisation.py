@@ -33,7 +33,10 @@ from fivesix_tracking.synth.dataset import MOTION_CLIPS, motions_dataset, sequen
 from fivesix_tracking.synth.rig import load_rig
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED = Path(os.environ.get("FIVESIX_SHARED_MOTIONS", ROOT.parent / "shared" / "motions"))
+# ../shared/motions beside the clone (or beside the folder of a git worktree), or FIVESIX_SHARED_MOTIONS
+_CANDIDATES = [Path(os.environ["FIVESIX_SHARED_MOTIONS"])] if os.environ.get("FIVESIX_SHARED_MOTIONS") else [
+    ROOT.parent / "shared" / "motions", ROOT.parent.parent / "shared" / "motions"]
+SHARED = next((p for p in _CANDIDATES if p.is_dir()), _CANDIDATES[0])
 PROFILES = ("seed", "default")
 KEYS = ("frames", "accuracy_10cm", "mean_error_mm", "miss_rate", "containment")
 
