@@ -107,3 +107,31 @@ def test_three_camera_fused_cloud_on_the_body_scored_with_truth(three_camera_dir
     said = []
     detection_scores_bag(moved, warn=said.append)
     assert said and "truth.yaml" in said[0]
+
+
+def test_per_camera_detection_values_from_geometry():
+    from fivesix_tracking.detection.config import (DEFAULT_ROBOT_SEED_BOXES, DetectionConfig, derived_robot_seed,
+                                                   is_near)
+    from fivesix_tracking.detection.segmenter import PersonSegmenter
+
+    rig = {c.name: c for c in default_rig()}
+    for name, c in rig.items():  # near / far from the distance to the station, as the default rig has it
+        assert is_near(c.T_world_cam) == c.near
+        assert DetectionConfig.for_camera(name, T_world_cam=c.T_world_cam) == DetectionConfig.for_camera(name)
+    for p in RIG_FILES:
+        for c in load_rig(p):
+            assert is_near(c.T_world_cam) == c.near, (p.stem, c.name)
+    # the robot's base projected: where the tuned pixel window of a far camera is
+    box, depth = derived_robot_seed(rig["kinect2_3"].T_world_cam, rig["kinect2_3"].intrinsics)
+    tuned = DEFAULT_ROBOT_SEED_BOXES["kinect2_3"]
+    assert box[0] <= tuned[0] < tuned[2] <= box[2] and box[1] <= tuned[1] and 500 < depth[0] < depth[1] < 2100
+    assert derived_robot_seed(rig["kinect2_1"].T_world_cam, rig["kinect2_1"].intrinsics) is None  # base above view
+    # a default name away from its default pose gets no pixel window, but the derived one
+    moved = rig["kinect2_4"].T_world_cam.copy()
+    moved[:3, 3] = rig["kinect2_3"].T_world_cam[:3, 3]
+    moved[:3, :3] = rig["kinect2_3"].T_world_cam[:3, :3]
+    assert DetectionConfig.for_camera("kinect2_4", T_world_cam=moved).robot.seed_box is None
+    seg = PersonSegmenter(None, rig["kinect2_3"].intrinsics, T_world_cam=moved, camera="kinect2_4")
+    assert seg.config.robot.seed_box == box
+    off = PersonSegmenter({"robot": {"base_m": None}}, rig["kinect2_3"].intrinsics, T_world_cam=moved, camera="kinect2_4")
+    assert off.config.robot.seed_box is None

@@ -93,6 +93,14 @@ PERSON_ZONE = ((-0.8, 1.3), (-1.45, 2.0), (0.02, 2.6))
 # x = 0.46 m and down to 1.2 m).
 ROBOT_ZONE = ((0.42, 2.4), (-1.45, 1.45), (1.05, 2.9))
 
+# The ceiling robot's base (synth.scene.robot_primitives: the mount's lowest point).
+ROBOT_BASE = (1.05, 0.0, 2.32)
+# Where a near camera's distance is measured from (the clinician's chest at the station, workcell
+# origin) and the distance that splits near (~1.2-1.7 m) from far (~2.1-2.5 m) cameras.
+STATION_POINT = (0.0, 0.0, 1.2)
+NEAR_MAX_M = 1.9
+
+
 @dataclass(frozen=True)
 class HSVRange:
     """An HSV box. ``h`` wraps through red when its low end is above its high end."""
@@ -220,6 +228,12 @@ class RobotConfig:
     # reach (its tool stays above ~1.2 m and beyond x = 0.45 m): not onto the table, the floor or
     # the clinician's body when a hand touches it. None = off.
     zone: tuple[tuple[float, float], tuple[float, float], tuple[float, float]] | None = ROBOT_ZONE
+    # Not in the thesis: where the robot's base is (workcell frame, m; the ceiling mount's lowest
+    # point, where the first link starts) and the radius about it the robot always fills whatever
+    # its joints do. A camera with extrinsics and no seed_box seeds the robot in the projection
+    # of that ball (:func:`derived_robot_seed`); None = no derivation.
+    base_m: tuple[float, float, float] | None = ROBOT_BASE
+    seed_radius_m: float = 0.15
 
 
 @dataclass(frozen=True)
@@ -246,7 +260,57 @@ DEFAULT_ROBOT_SEED_BOXES: dict[str, tuple[int, int, int, int]] = {
     "kinect2_4": (112, 0, 162, 14),
 }
 NEAR_CAMERAS = ("kinect2_1", "kinect2_2")
+# The poses the default boxes were tuned for (synth.rig.DEFAULT_RIG): a camera of that name
+# elsewhere gets derived values, not the default rig's pixel windows.
+DEFAULT_CAMERA_POSITIONS: dict[str, tuple[float, float, float]] = {
+    "kinect2_1": (-0.30, -1.00, 2.20), "kinect2_2": (-0.30, 1.00, 2.20),
+    "kinect2_3": (2.05, -1.05, 2.25), "kinect2_4": (2.05, 1.05, 2.25),
+}
 MODES = ("colour", "background")
+
+
+def is_near(T_world_cam, station=STATION_POINT, near_max_m: float = NEAR_MAX_M) -> bool:
+    """A near camera (100 mm background threshold) is nearer the station than ``near_max_m``."""
+    t = [float(T_world_cam[i][3]) for i in range(3)]
+    return math.dist(t, station) < near_max_m
+
+
+def at_default_pose(name: str, T_world_cam, tol_m: float = 0.15) -> bool:
+    """Whether camera ``name`` sits where the default rig's camera of that name does."""
+    p = DEFAULT_CAMERA_POSITIONS.get(name)
+    return p is not None and math.dist([float(T_world_cam[i][3]) for i in range(3)], p) < tol_m
+
+
+def derived_robot_seed(T_world_cam, intrinsics, base=ROBOT_BASE, radius_m: float = 0.15,
+                       min_visible: float = 0.1, margin_mm: float = 150.0):
+    """The robot seed region of a camera from the workcell geometry: the pixel box of the
+    projection of the ball of ``radius_m`` about the robot's ``base`` (the part of the arm that
+    is there whatever its joints do), and the depth range of that ball (mm, +-``margin_mm``).
+    None when less than ``min_visible`` of the ball's surface projects into the image (the base
+    is out of view: no robot seeds for this camera). Takes any 4x4 camera -> workcell transform
+    and :class:`~fivesix_tracking.camera.Intrinsics`."""
+    import numpy as np
+
+    if base is None:
+        return None
+    n = 400
+    i = np.arange(n) + 0.5
+    phi, th = np.arccos(1 - 2 * i / n), np.pi * (1 + 5 ** 0.5) * i
+    pts = np.asarray(base, float) + radius_m * np.stack([np.cos(th) * np.sin(phi), np.sin(th) * np.sin(phi),
+                                                         np.cos(phi)], 1)
+    T = np.asarray(T_world_cam, float)
+    pc = (pts - T[:3, 3]) @ T[:3, :3]  # workcell -> camera
+    ok = pc[:, 2] > 0.3
+    if not ok.any():
+        return None
+    u = intrinsics.fx * pc[ok, 0] / pc[ok, 2] + intrinsics.cx
+    v = intrinsics.fy * pc[ok, 1] / pc[ok, 2] + intrinsics.cy
+    inside = (u >= 0) & (u < intrinsics.width) & (v >= 0) & (v < intrinsics.height)
+    if inside.sum() < min_visible * n:
+        return None
+    box = (int(u[inside].min()), int(v[inside].min()), int(u[inside].max()) + 1, int(v[inside].max()) + 1)
+    z = pc[ok, 2] * 1000.0
+    return box, (float(max(0.0, z.min() - margin_mm)), float(z.max() + margin_mm))
 
 
 @dataclass(frozen=True)
@@ -261,13 +325,21 @@ class DetectionConfig:
     points: PointsConfig = field(default_factory=PointsConfig)
 
     @staticmethod
-    def for_camera(name: str, mode: str = "colour", near: bool | None = None) -> "DetectionConfig":
+    def for_camera(name: str, mode: str = "colour", near: bool | None = None,
+                   T_world_cam=None) -> "DetectionConfig":
         """The tuned defaults for a camera: the near (100 mm) or far (50 mm) background threshold
-        (``near`` defaults to whether ``name`` is kinect2_1 or kinect2_2) and, for the default
-        rig's cameras, the robot seed box."""
-        near = name in NEAR_CAMERAS if near is None else bool(near)
+        and, for the default rig's cameras, the robot seed box. ``near`` defaults to the camera's
+        distance from the station (:func:`is_near`) when ``T_world_cam`` is given, else to whether
+        ``name`` is kinect2_1 or kinect2_2. With ``T_world_cam``, a default camera name away from
+        its default pose gets no pixel seed box (the segmenter derives one from the robot's base,
+        :func:`derived_robot_seed`)."""
+        if near is None:
+            near = is_near(T_world_cam) if T_world_cam is not None else name in NEAR_CAMERAS
         bg = BackgroundConfig(threshold_mm=100.0 if near else 50.0)
-        robot = RobotConfig(seed_box=DEFAULT_ROBOT_SEED_BOXES.get(name))
+        box = DEFAULT_ROBOT_SEED_BOXES.get(name)
+        if T_world_cam is not None and not at_default_pose(name, T_world_cam):
+            box = None
+        robot = RobotConfig(seed_box=box)
         return DetectionConfig(mode=mode, background=bg, robot=robot)
 
     @staticmethod
@@ -463,9 +535,15 @@ def _parse_robot(key: str, d: Any, b: RobotConfig) -> RobotConfig:
     hi = _float(f"{key}.seed_depth_mm", hi, 0.0)
     if lo >= hi:
         _fail(f"{key}.seed_depth_mm", "[low, high] with low < high", [lo, hi])
+    base = g("base_m")
+    if base is not None:
+        vals = _seq(f"{key}.base_m", base, 3, "numbers [x, y, z] (workcell frame, m)")
+        base = tuple(_float(f"{key}.base_m", x, -100.0, 100.0) for x in vals)
     return RobotConfig(
         seed_box=box,
         seed_depth_mm=(lo, hi),
+        base_m=base,
+        seed_radius_m=_float(f"{key}.seed_radius_m", g("seed_radius_m"), 0.0, 5.0, lo_open=True),
         depth_step_mm=_float(f"{key}.depth_step_mm", g("depth_step_mm"), 0.0, 10000.0, lo_open=True),
         neighbourhood=_neigh(f"{key}.neighbourhood", g("neighbourhood")),
         adjacency=_int(f"{key}.adjacency", g("adjacency"), 1, 100),

@@ -19,6 +19,7 @@ result whose ``status`` says why.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
@@ -28,7 +29,7 @@ import numpy as np
 from ..camera import Intrinsics
 from .background import BackgroundModel
 from .colour import SeedGate, check_colour, colour_seeds, dilate
-from .config import MODES, DetectionConfig, DetectionError
+from .config import MODES, DetectionConfig, DetectionError, derived_robot_seed
 from .points import _rays, check_intrinsics, filter_points, floor_limit_mm, mask_to_points, organised_to_points
 from .region_growing import Zone, check_depth, grow_from_colour, table_exclusion
 from .robot import segment_robot
@@ -79,8 +80,8 @@ class PersonSegmenter:
                  mode: str | None = None, *, T_world_cam: np.ndarray | None = None, camera: str | None = None,
                  near: bool | None = None):
         if config is None or isinstance(config, Mapping):
-            base = (DetectionConfig.for_camera(camera or "", near=near) if camera or near is not None
-                    else DetectionConfig())
+            base = (DetectionConfig.for_camera(camera or "", near=near, T_world_cam=T_world_cam)
+                    if camera or near is not None else DetectionConfig())
             config = DetectionConfig.from_dict(config or {}, base)
         if not isinstance(config, DetectionConfig):
             raise DetectionError(f"config must be a DetectionConfig or a mapping, got {type(config).__name__}")
@@ -94,6 +95,12 @@ class PersonSegmenter:
         self.intrinsics = intrinsics
         self.shape = (intrinsics.height, intrinsics.width)
         check_intrinsics(intrinsics, self.shape)
+        if T_world_cam is not None and config.robot.seed_box is None and config.robot.base_m is not None:
+            # no pixel window given: the robot's seeds from the workcell geometry (issue 11)
+            seed = derived_robot_seed(T_world_cam, intrinsics, config.robot.base_m, config.robot.seed_radius_m)
+            if seed is not None:
+                self.config = config = dataclasses.replace(config, robot=dataclasses.replace(
+                    config.robot, seed_box=seed[0], seed_depth_mm=seed[1]))
         self.T_world_cam = None if T_world_cam is None else np.asarray(T_world_cam, dtype=np.float64)
         self._floor: np.ndarray | None = None
         self._robot_zone: Zone | None = None

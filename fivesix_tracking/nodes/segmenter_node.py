@@ -109,6 +109,7 @@ OPTIONAL_DETECTION: dict[str, int] = {
     "colour.seed_zone": 6,
     "growing.table_max_height_m": 0,
     "robot.seed_box": 4,
+    "robot.base_m": 3,
     "robot.zone": 6,
     "points.workcell_box": 6,
 }
@@ -287,7 +288,7 @@ class SegmenterNode(FivesixNode):
         self.cam = cam = matches[0]
         p = vars(self.declare_params(PARAMS))
         self.p = SimpleNamespace(**{k[len(PREFIX):]: v for k, v in p.items()})
-        base = DetectionConfig.for_camera(cam.name, cam.segmentation, near=cam.near)
+        base = DetectionConfig.for_camera(cam.name, cam.segmentation, near=cam.near, T_world_cam=cam.T_world_cam)
         self.config = declare_detection(self, base)
         reject_unknown_parameters(self, own_prefixes=(PREFIX,))
 
