@@ -116,6 +116,8 @@
           close_px: 3                 # closing of the robot mask (px, odd)
           remove_dilate_px: 5         # the robot mask kept out of the person is dilated by this (px)
           zone: [0.42, 2.4, -1.45, 1.45, 1.05, 2.9]   # the robot grows only in this box ([.nan] = off)
+          base_m: [1.05, 0.0, 2.32]   # the robot's base (m): a camera without seed_box seeds in its projection ([.nan] = off)
+          seed_radius_m: 0.15         # ... of a ball this big about it (m), which the arm fills in any pose
         points:                       # mask -> 3D points (thesis 3.2.2)
           min_depth_mm: 500           # Kinect v2 range (mm)
           max_depth_mm: 4500
