@@ -2,7 +2,7 @@
 procedural motions, other rigs; the seed beside it in the same run. Prints JSON (and Markdown
 tables with --markdown; --out DIR writes both to DIR/generalisation.{json,md}).
 
-    .venv/bin/python bench/generalisation.py [--clips 1-52] [--shared N] [--rigs NAME,...] \\
+    .venv/bin/python bench/generalisation.py [--clips 1-52] [--rig-clips 1-52] [--shared N] [--rigs NAME,...] \\
         [--no-shared] [--no-procedural] [--frames N] [--markdown] [--out DIR]
 
 Sets, each scored per clip and over all its clips (``fivesix eval``'s metrics from 1 s after
@@ -138,6 +138,8 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--clips", type=lambda t: _parse_ids(t, tuple(range(1, MOTION_CLIPS + 1)), "clip"),
                     help="procedural clips (default: all)")
+    ap.add_argument("--rig-clips", type=lambda t: _parse_ids(t, tuple(range(1, MOTION_CLIPS + 1)), "clip"),
+                    help="procedural clips on the rigs (default: --clips)")
     ap.add_argument("--shared", type=int, help="only the first N shared _wide clips")
     ap.add_argument("--no-shared", action="store_true")
     ap.add_argument("--no-procedural", action="store_true")
@@ -161,8 +163,9 @@ def main() -> None:
     if not a.no_procedural:
         sets["procedural"] = (motions_dataset(clips=a.clips), None)
     for p in rig_files:
-        sets[f"procedural@{p.stem}"] = (motions_dataset(clips=a.clips), load_rig(p))
-    out = {"benchmark": "generalisation", "frames_cap": a.frames, "clips_selected": a.clips, "sets": {}}
+        sets[f"procedural@{p.stem}"] = (motions_dataset(clips=a.rig_clips or a.clips), load_rig(p))
+    out = {"benchmark": "generalisation", "frames_cap": a.frames, "clips_selected": a.clips,
+           "rig_clips_selected": a.rig_clips or a.clips, "sets": {}}
     for name, (seqs, rig) in sets.items():
         datas = cached(seqs, rig, a.cache, a.frames)
         out["sets"][name] = {"clips": len(datas), "profiles": evaluate(datas)}
