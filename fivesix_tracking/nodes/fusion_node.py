@@ -73,11 +73,13 @@ from std_msgs.msg import String
 
 from ..fusion import CloudFusion, FusionConfig, FusionError
 from ..set_assembler import SetAssembler
+from ..set_fusion import SetFusion
+from ..stamp_restart import StampRestart
 from . import msgs
 from .qos import RELIABLE_QOS
 from ..warm_up import warm_up_fusion
-from .runtime import FivesixNode, Param, ParameterError, drop_bad_messages, run_node, warm_up_kernels
-from .segmenter_node import RESTART_NS, reject_unknown_parameters
+from .runtime import (FivesixNode, Param, ParameterError, drop_bad_messages, reject_unknown_parameters, run_node,
+                      warm_up_kernels)
 from .workers import LatestWorker, RateWindow
 
 NODE_NAME = "fusion"
@@ -143,6 +145,8 @@ class FusionNode(FivesixNode):
             key, _, what = str(exc).partition(": ")
             raise ParameterError(f"parameter '{key.removeprefix('fusion.')}': {what}" if what else str(exc)) from None
         self.order = [c.name for c in self.cameras]
+        self.set_fusion = SetFusion(self.fusion, self.order)
+        self.restart = StampRestart()
         self.by_name = {c.name: c for c in self.cameras}
         warm_up_kernels(self, lambda: warm_up_fusion(self.fusion))
         self.slop_ns = int(p.slop * NS_PER_S)
@@ -200,6 +204,13 @@ class FusionNode(FivesixNode):
             a.dropped_late = a.dropped_incomplete = 0
 
     def on_cloud(self, camera: str, topic: str, msg: PointCloud2) -> None:
+        """One camera's person cloud: checked (frame, finite points), noted for the camera's health and added
+        to the open sets; the sets it completes are handed to the fusion worker. A restart of the input
+        (stamps going back) resets the sets.
+
+        Raises:
+            MessageError: a cloud that cannot be read or is in another frame (dropped by the caller).
+        """
         xyz, nonfinite = msgs.cloud_to_points(msg, topic, frame_id=self.by_name[camera].frame_id)
         stamp = msgs.header_ns(msg)
         if nonfinite:
@@ -212,9 +223,9 @@ class FusionNode(FivesixNode):
             self.first_cloud_at = now
         self.last_seen[camera] = now
         self.rates[camera].add(now)
-        if self.last_members_ns is not None and stamp < self.last_members_ns - RESTART_NS:
-            self.get_logger().info(f"{topic}: stamps went back {(self.last_members_ns - stamp) / 1e9:.1f} s "
-                                   "(the input restarted): sets reset")
+        back = self.restart.went_back(self.last_members_ns, stamp)
+        if back:
+            self.get_logger().info(f"{topic}: {StampRestart.text(back)}: sets reset")
             self.last_members_ns = None
             self.assembler = None
             self._rebuild()
@@ -233,8 +244,7 @@ class FusionNode(FivesixNode):
 
     def _publish_set(self, s: Any) -> None:
         """Hand an emitted set to the fusion worker (sets go out in stamp order, once)."""
-        got = s.messages()
-        members = {k: got[k] for k in self.order if k in got}  # the table's order: the offline pipeline's
+        members = self.set_fusion.members(s)  # the table's order: the offline pipeline's
         newest = max(st for st, _ in s.members.values())
         if self.last_members_ns is not None and newest <= self.last_members_ns:
             self.dropped_late += 1
@@ -245,9 +255,8 @@ class FusionNode(FivesixNode):
     def _fuse(self, job: tuple[int, dict[str, np.ndarray], list[str]]) -> None:
         """The core call and the outputs (worker thread)."""
         stamp, members, stale = job
-        t0 = time.perf_counter()
-        fused = self.fusion.fuse(members)
-        self.fuse_ms.append(1000.0 * (time.perf_counter() - t0))
+        fused, seconds = self.set_fusion.fuse(members)
+        self.fuse_ms.append(1000.0 * seconds)
         self.pub.publish(msgs.xyz_to_cloud(fused.points, stamp, self.p.workcell_frame, OUT_TOPIC))
         self.sets.add()
         cams = [c for c in self.order if c in members]
@@ -264,14 +273,18 @@ class FusionNode(FivesixNode):
 
     # ------------------------------------------------------------------ camera health
     def stale(self) -> list[str]:
+        """The cameras fused without at the moment (silent for ``camera_timeout``), in table order."""
         return [c for c in self.order if c not in self.active]
 
     def state(self, camera: str) -> str:
+        """``camera``'s state: ``stale``, ``waiting`` (never heard) or ``ok``."""
         if camera not in self.active:
             return "stale"
         return "waiting" if self.last_seen[camera] is None else "ok"
 
     def check_cameras(self) -> None:
+        """Mark the cameras silent for more than ``camera_timeout`` stale (timer): they are fused without,
+        logged and reported on ``/fivesix/status``."""
         now = time.monotonic()
         if self.first_cloud_at is None:
             return  # nothing heard yet: every camera is waiting (the rig may still be starting)
@@ -297,6 +310,7 @@ class FusionNode(FivesixNode):
             "active_cameras": [c for c in self.order if c in self.active], "stale_cameras": self.stale()}))
 
     def publish_diagnostics(self) -> None:
+        """Publish one status per camera and the summary on ``/diagnostics`` (timer)."""
         now = time.monotonic()
         self._count_drops()
         statuses = []
@@ -330,6 +344,7 @@ class FusionNode(FivesixNode):
         self.pub_diag.publish(msgs.diagnostic_array(statuses, self.last_in_ns))
 
     def stop(self) -> None:
+        """Stop the fusion worker thread."""
         self.worker.stop()
 
 
@@ -337,6 +352,7 @@ make_node = FusionNode
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the fusion node (``argv``: the command line, ``--ros-args`` included); returns the exit code."""
     return run_node(FusionNode, argv)
 
 

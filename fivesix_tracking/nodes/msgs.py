@@ -33,7 +33,7 @@ Conversions (DESIGN, "Frames and units" and "Node graph and topics"):
   boxes [x, y, z].
 
 Speed (shared/ROS_NOTES.md): message ``data`` is always assigned ``bytes`` (``arr.tobytes()``),
-never an ndarray (element-by-element, about 100x slower); decoding returns read-only zero-copy
+never an ndarray (element by element, far slower: measured there); decoding returns read-only zero-copy
 views into the message buffer where the layout allows: copy before modifying.
 """
 
@@ -48,7 +48,6 @@ from geometry_msgs.msg import Pose, PoseArray
 from sensor_msgs.msg import CameraInfo, Image, JointState, PointCloud2, PointField
 from shape_msgs.msg import SolidPrimitive
 from std_msgs.msg import Header, String
-from visualization_msgs.msg import Marker, MarkerArray
 
 from ..camera import Intrinsics, intrinsics_from_camera_info
 from ..joints import JOINT_NAMES
@@ -501,134 +500,6 @@ def joint_state_to_observed(
     if missing:
         raise MessageError(f"{topic}: no joint {missing[0]!r} in {list(msg.name)}")
     return np.array([by_name[n] > 0.5 for n in names], dtype=bool)
-
-
-# -------------------------------------------------------------------------------- markers
-#: RGBA colours of the tracker's markers.
-RGBA_CURRENT = (0.1, 0.8, 0.2, 0.6)
-RGBA_PREDICTED = (1.0, 0.55, 0.0, 0.3)
-RGBA_JOINT = (0.9, 0.9, 0.1, 0.9)
-RGBA_BODY = (0.2, 0.4, 0.9, 0.4)
-
-
-def axis_quaternion(axis: Sequence[float]) -> tuple[float, float, float, float]:
-    """Quaternion (x, y, z, w) of the shortest rotation taking +Z onto ``axis`` (any length > 0;
-    a zero or non-finite axis gives the identity)."""
-    a = np.asarray(axis, dtype=np.float64).reshape(3)
-    n = float(np.linalg.norm(a))
-    if not np.isfinite(n) or n < 1e-12:
-        return (0.0, 0.0, 0.0, 1.0)
-    ax, ay, az = a / n
-    if az < -1.0 + 1e-12:  # opposite to +Z: half a turn about X
-        return (1.0, 0.0, 0.0, 0.0)
-    q = np.array([-ay, ax, 0.0, 1.0 + az])  # (z x a, 1 + z.a), normalised
-    q /= np.linalg.norm(q)
-    return tuple(float(x) for x in q)  # type: ignore[return-value]
-
-
-def matrix_quaternion(rotation: np.ndarray) -> tuple[float, float, float, float]:
-    """Quaternion (x, y, z, w) of a 3x3 rotation matrix."""
-    from ..transforms import matrix_to_quat
-
-    return tuple(float(x) for x in matrix_to_quat(np.asarray(rotation, dtype=np.float64)))  # type: ignore[return-value]
-
-
-def _marker(kind: int, marker_id: int, ns: str, stamp_ns: int, frame_id: str, topic: str,
-            rgba: Sequence[float]) -> Marker:
-    m = Marker()
-    m.header = make_header(stamp_ns, frame_id, topic)
-    m.ns = ns
-    m.id = int(marker_id)
-    m.type = kind
-    m.action = Marker.ADD
-    m.color.r, m.color.g, m.color.b, m.color.a = (float(x) for x in rgba)
-    return m
-
-
-def delete_marker(marker_id: int, ns: str, stamp_ns: int, frame_id: str, topic: str = "?") -> Marker:
-    """A ``Marker.DELETE`` for ``(ns, marker_id)``."""
-    m = Marker()
-    m.header = make_header(stamp_ns, frame_id, topic)
-    m.ns = ns
-    m.id = int(marker_id)
-    m.action = Marker.DELETE
-    return m
-
-
-def cylinder_marker(a: Sequence[float], b: Sequence[float], radius: float, *, marker_id: int, ns: str,
-                    stamp_ns: int, frame_id: str, topic: str = "?",
-                    rgba: Sequence[float] = RGBA_CURRENT) -> Marker:
-    """A ``Marker.CYLINDER`` from cap centre ``a`` to ``b`` (DESIGN): pose at the midpoint, its z
-    along ``b - a``, scale.x = scale.y = 2 * radius, scale.z = |b - a|. Caps that are not finite
-    (a missing joint), a zero length or a radius <= 0 give a DELETE of the same id instead."""
-    pa = np.asarray(a, dtype=np.float64).reshape(3)
-    pb = np.asarray(b, dtype=np.float64).reshape(3)
-    length = float(np.linalg.norm(pb - pa))
-    if not (np.all(np.isfinite(pa)) and np.all(np.isfinite(pb)) and length > 0 and radius > 0
-            and np.isfinite(radius)):
-        return delete_marker(marker_id, ns, stamp_ns, frame_id, topic)
-    m = _marker(Marker.CYLINDER, marker_id, ns, stamp_ns, frame_id, topic, rgba)
-    c = 0.5 * (pa + pb)
-    m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(x) for x in c)
-    q = axis_quaternion(pb - pa)
-    m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w = q
-    m.scale.x = m.scale.y = 2.0 * float(radius)
-    m.scale.z = length
-    return m
-
-
-def sphere_marker(centre: Sequence[float], radius: float, *, marker_id: int, ns: str, stamp_ns: int,
-                  frame_id: str, topic: str = "?", rgba: Sequence[float] = RGBA_JOINT) -> Marker:
-    """A ``Marker.SPHERE`` of ``radius`` at ``centre``; a non-finite centre gives a DELETE."""
-    p = np.asarray(centre, dtype=np.float64).reshape(3)
-    if not (np.all(np.isfinite(p)) and radius > 0):
-        return delete_marker(marker_id, ns, stamp_ns, frame_id, topic)
-    m = _marker(Marker.SPHERE, marker_id, ns, stamp_ns, frame_id, topic, rgba)
-    m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(x) for x in p)
-    m.pose.orientation.w = 1.0
-    m.scale.x = m.scale.y = m.scale.z = 2.0 * float(radius)
-    return m
-
-
-def box_marker(centre: Sequence[float], axes: np.ndarray, half_extents: Sequence[float], *, marker_id: int,
-               ns: str, stamp_ns: int, frame_id: str, topic: str = "?",
-               rgba: Sequence[float] = RGBA_BODY) -> Marker:
-    """A ``Marker.CUBE``: ``axes`` (3, 3) rows are the box's x, y, z unit axes in ``frame_id``,
-    scale = 2 * half_extents."""
-    p = np.asarray(centre, dtype=np.float64).reshape(3)
-    m = _marker(Marker.CUBE, marker_id, ns, stamp_ns, frame_id, topic, rgba)
-    m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(x) for x in p)
-    q = matrix_quaternion(np.asarray(axes, dtype=np.float64).T)
-    m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w = q
-    m.scale.x, m.scale.y, m.scale.z = (2.0 * float(h) for h in half_extents)
-    return m
-
-
-def marker_array(markers: Iterable[Marker]) -> MarkerArray:
-    """A ``visualization_msgs/MarkerArray`` of ``markers``."""
-    out = MarkerArray()
-    out.markers = list(markers)
-    return out
-
-
-def marker_cylinder(m: Marker) -> tuple[np.ndarray, np.ndarray, float]:
-    """Cap centres ``a``, ``b`` and radius of a CYLINDER marker (the inverse of
-    :func:`cylinder_marker`).
-
-    Raises:
-        MessageError: not an ADD of a CYLINDER, or scale.x != scale.y.
-    """
-    if m.type != Marker.CYLINDER or m.action != Marker.ADD:
-        raise MessageError(f"marker {m.ns}/{m.id} is not an added CYLINDER")
-    if abs(m.scale.x - m.scale.y) > 1e-9:
-        raise MessageError(f"marker {m.ns}/{m.id}: scale.x {m.scale.x} != scale.y {m.scale.y}")
-    from ..transforms import quat_to_matrix
-
-    o = m.pose.orientation
-    z = quat_to_matrix([o.x, o.y, o.z, o.w])[:, 2]
-    c = np.array([m.pose.position.x, m.pose.position.y, m.pose.position.z])
-    half = 0.5 * m.scale.z * z
-    return c - half, c + half, 0.5 * m.scale.x
 
 
 # -------------------------------------------------------------------------------- status (JSON)

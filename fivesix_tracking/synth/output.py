@@ -79,6 +79,8 @@ def read_truth_yaml(path: str | Path) -> dict[str, np.ndarray]:
 
 
 def gt_row(f: WorkcellFrame) -> list:
+    """One row of ``groundtruth.csv`` (:data:`GT_COLUMNS`): the stamp (s), the joints (mm precision) and the
+    observed flags."""
     return [f"{f.stamp_ns * 1e-9:.6f}"] + [f"{x:.5f}" for x in f.joints.reshape(-1)] + [int(o) for o in f.observed]
 
 
