@@ -168,3 +168,34 @@ def rig_params_text(rig: list[SimCamera], rig_file: str, base_text: str, seed: i
             "synthetic_workcell:", "  ros__parameters:", f"    rig: {rig_file}", ""]
     out = lines[:a] + table + lines[b:c] + per + lines[d:]
     return "\n".join(out) + "\n"
+
+
+def write_rig_params(rig_file: str | Path, base_params: str | Path | None = None) -> Path:
+    """Write ``<rig>.workcell.yaml`` beside ``rig_file`` (config/rigs/NAME.yaml) from the shipped
+    ``config/workcell.yaml`` (or ``base_params``) by :func:`rig_params_text`; returns its path.
+    Rerun after a change of config/workcell.yaml: ``python -m fivesix_tracking.synth.rig
+    config/rigs/*.yaml`` (test_rigs.py checks the files are what this makes)."""
+    from ..shipped import shipped_file
+
+    rig_file = Path(rig_file)
+    base = Path(base_params) if base_params is not None else shipped_file("config/workcell.yaml")
+    if base is None or not base.is_file():
+        raise RigError("config/workcell.yaml not found (give base_params)")
+    name = rig_file.stem
+    text = rig_params_text(load_rig(rig_file), f"config/rigs/{rig_file.name}", base.read_text())
+    text = text.replace(
+        '# fivesix_tracking: the ROS 2 params file of the default synthetic rig (DESIGN, "Configuration").',
+        f"# fivesix_tracking: the ROS 2 params file of the rig config/rigs/{name}.yaml (issue 11), made from\n"
+        f"# config/workcell.yaml by synth.rig.rig_params_text: the camera table and per-camera blocks are this rig's.",
+        1).replace("writes for the default rig:", "writes with --rig for this rig:")
+    out = rig_file.with_name(f"{name}.workcell.yaml")
+    out.write_text(text)
+    return out
+
+
+if __name__ == "__main__":
+    import sys
+
+    for arg in sys.argv[1:]:
+        if not arg.endswith(".workcell.yaml"):
+            print(write_rig_params(arg))
