@@ -17,7 +17,7 @@ setup(
         ("share/" + package_name + "/config", glob("config/*")),
         ("share/" + package_name + "/launch", glob("launch/*.py")),
     ],
-    package_data={package_name + ".data": ["*.yaml"]},
+    package_data={package_name + ".data": ["*.yaml", "*.npz", "*.md"]},
     include_package_data=True,
     install_requires=["setuptools", "numpy", "scipy", "numba", "pyyaml", "rosbags"],
     extras_require={"plots": ["matplotlib"]},

@@ -1,6 +1,6 @@
 """Render-time benchmark of the synthetic workcell: prints JSON.
 
-    .venv/bin/python bench/render_bench.py [--frames N] [--subject S --action A] [--size]
+    .venv/bin/python bench/render_bench.py [--frames N] [--subject S --action A] [--body B] [--size]
 
 Reports ms per four-camera frame (total and per stage) after a warm-up frame (numba compile),
 and with --size the bag bytes per frame with and without points (one short sequence written to
@@ -8,7 +8,9 @@ a temporary directory) and the projected size of the whole 5six dataset (2398 fr
 """
 
 import argparse
+import dataclasses
 import json
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -24,8 +26,14 @@ def main() -> None:
     ap.add_argument("--subject", type=int, default=1)
     ap.add_argument("--action", type=int, default=2)
     ap.add_argument("--size", action="store_true")
+    ap.add_argument("--body", choices=("capsules", "mesh"), default=None, help="default: the dataset's")
     a = ap.parse_args()
-    wc = Workcell(sequence(a.subject, a.action, n_frames=a.frames + 1))
+
+    def seq(n):
+        s = sequence(a.subject, a.action, n_frames=n)
+        return s if a.body is None else dataclasses.replace(s, body=a.body)
+
+    wc = Workcell(seq(a.frames + 1))
     it = wc.frames()
     next(it)  # warm-up: numba compile / cache load
     wc.stage_s.clear()
@@ -35,17 +43,19 @@ def main() -> None:
     out = {
         "benchmark": "render",
         "sequence": wc.seq.name,
+        "body": wc.seq.body,
         "cameras": len(wc.rig),
         "frames": n,
         "ms_per_frame": round(1000 * wall / n, 1),
         "stage_ms_per_frame": {k: round(1000 * v / n, 1) for k, v in sorted(wc.stage_s.items())},
-        "target_ms_per_frame": 100,
+        "target_ms_per_frame": 150,
+        "load_average_1min": round(os.getloadavg()[0], 2),
     }
     if a.size:
         with tempfile.TemporaryDirectory() as d:
             k = min(a.frames, 10)
-            s_np = write_sequence(Workcell(sequence(a.subject, a.action, n_frames=k)), Path(d) / "np", points=False)
-            s_p = write_sequence(Workcell(sequence(a.subject, a.action, n_frames=k)), Path(d) / "p", points=True)
+            s_np = write_sequence(Workcell(seq(k)), Path(d) / "np", points=False)
+            s_p = write_sequence(Workcell(seq(k)), Path(d) / "p", points=True)
         out["bag_mb_per_frame_no_points"] = round(s_np["bag_bytes"] / k / 1e6, 2)
         out["bag_mb_per_frame_with_points"] = round(s_p["bag_bytes"] / k / 1e6, 2)
         out["dataset_5six_gb_no_points"] = round(s_np["bag_bytes"] / k * 2398 / 1e9, 1)

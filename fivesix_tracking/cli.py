@@ -67,6 +67,8 @@ def cmd_synth(args: argparse.Namespace) -> int:
     for seq in seqs:
         if args.frames is not None:
             seq.n_frames = min(seq.n_frames, args.frames)
+        if args.body:
+            seq.body = args.body
         target = out / seq.name if args.dataset else out
         if (target / "bag").exists():
             print(f"fivesix synth: {target / 'bag'} exists; choose another --out or remove it", file=sys.stderr)
@@ -184,9 +186,11 @@ def _eval_datas(args, progress_label=True):
     if args.bags:
         return [detect_bag(b, cams) for b in args.bags]
     seqs = dataset(fps=args.fps, subjects=args.subjects, actions=args.actions)
-    if args.frames:
-        for s in seqs:
+    for s in seqs:
+        if args.frames:
             s.n_frames = min(s.n_frames, args.frames)
+        if args.body:
+            s.body = args.body
     cache = FusedCache(args.cache) if args.cache else None
     out = []
     for seq in seqs:
@@ -295,6 +299,7 @@ def _print_eval(r: dict) -> None:
 def build_parser() -> argparse.ArgumentParser:
     from .synth.dataset import ACTIONS
     from .synth.subjects import SUBJECTS
+    from .synth.workcell import BODIES
 
     p = argparse.ArgumentParser(prog="fivesix", description="fivesix_tracking: multi-Kinect arm tracking.")
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -313,6 +318,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--frames", type=int, help="render at most this many frames")
     s.add_argument("--no-points", action="store_true", help="leave out sd/points (7 MB a camera frame)")
     s.add_argument("--points", action="store_true", help="with --dataset: include sd/points")
+    s.add_argument("--body", choices=BODIES, help="the person: skinned mesh or capsules (default: the dataset's)")
     s.add_argument("--json", action="store_true")
     s.add_argument("--out", required=True)
     s.set_defaults(func=cmd_synth)
@@ -327,6 +333,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--noise", type=float, help="motion noise (rad) on both angles")
     e.add_argument("--cameras", type=lambda t: _parse_ids(t, tuple(range(1, 9)), "camera"), help="e.g. 1,2,4")
     e.add_argument("--stage", choices=("tracking", "detection"), default="tracking")
+    e.add_argument("--body", choices=BODIES, help="with --dataset: the person, skinned mesh or capsules")
     e.add_argument("--grid", action="store_true", help="thesis Table 4.2: particles 10/30/50 x noise 0.01-0.3")
     e.add_argument("--fps", type=float, default=5.0, choices=(5.0, 30.0))
     e.add_argument("--frames", type=int, help="at most this many frames a sequence (quick looks)")

@@ -256,13 +256,15 @@ class FusedCache:
         here = Path(__file__).parent
         h = hashlib.sha1()
         for p in sorted([*here.glob("synth/*.py"), *here.glob("detection/*.py"), here / "fusion.py",
-                         here / "pipeline.py", here / "set_assembler.py", here / "sync.py"]):
+                         here / "pipeline.py", here / "set_assembler.py", here / "sync.py",
+                         here / "data" / "body_mesh.npz"]):
             h.update(p.read_bytes())
         return h.hexdigest()[:12]
 
     def key(self, seq, cameras, detection, singles: bool = False) -> str:
         h = hashlib.sha1(repr((seq.name, seq.seed, seq.fps, seq.n_frames, sorted(cameras or []),
-                               sorted((detection or {}).items()), singles, self.code_hash())).encode())
+                               sorted((detection or {}).items()), singles, self.code_hash(),
+                               getattr(seq, "body", "capsules"))).encode())
         return f"{seq.name}-{h.hexdigest()[:16]}"
 
     def load(self, key: str) -> SequenceData | None:
@@ -454,6 +456,8 @@ def detection_scores(args, text: bool = False):
         for seq in dataset(fps=args.fps, subjects=args.subjects, actions=args.actions):
             if args.frames:
                 seq.n_frames = min(seq.n_frames, args.frames)
+            if getattr(args, "body", None):
+                seq.body = args.body
             rows += detection_scores_sequence(seq, cameras=cams)
     s = summarise_detection(rows)
     if not text:

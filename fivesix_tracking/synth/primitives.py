@@ -10,23 +10,26 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
-SPHERE, CAPSULE, BOX, ELLIPSOID, PLANE = 0, 1, 2, 3, 4
-KIND_NAMES = {SPHERE: "sphere", CAPSULE: "capsule", BOX: "box", ELLIPSOID: "ellipsoid", PLANE: "plane"}
+SPHERE, CAPSULE, BOX, ELLIPSOID, PLANE, TRIANGLE = 0, 1, 2, 3, 4, 5
+KIND_NAMES = {SPHERE: "sphere", CAPSULE: "capsule", BOX: "box", ELLIPSOID: "ellipsoid", PLANE: "plane",
+              TRIANGLE: "triangle"}
 
-# geom layout (16 float64 per primitive):
+# geom layout (GEOM_SIZE float64 per primitive):
 #   sphere    : c(0:3), r(6)
 #   capsule   : a(0:3), b(3:6), r(6)
 #   box       : c(0:3), R(3:12) world->local rows, half extents(12:15)
 #   ellipsoid : c(0:3), R(3:12) world->local rows, radii(12:15)
 #   plane     : point(0:3), normal(3:6)
-GEOM_SIZE = 16
+#   triangle  : vertices a(0:3), b(3:6), c(6:9), their unit normals (9:12, 12:15, 15:18)
+GEOM_SIZE = 18
 
 
 @dataclass
 class Primitive:
     kind: int
-    geom: np.ndarray  # (16,)
+    geom: np.ndarray  # (GEOM_SIZE,)
     label: int
     material: int
 
@@ -74,7 +77,7 @@ def plane(point, normal, label, material) -> Primitive:
 @dataclass
 class PackedScene:
     kind: np.ndarray  # (n,) int32
-    geom: np.ndarray  # (n, 16) float64
+    geom: np.ndarray  # (n, GEOM_SIZE) float64
     bsphere: np.ndarray  # (n, 4) float64 bounding sphere centre + radius (inf for planes)
     label: np.ndarray  # (n,) uint8
     material: np.ndarray  # (n,) int32
@@ -107,7 +110,71 @@ def _bounding_spheres(kind: np.ndarray, g: np.ndarray) -> np.ndarray:
     bs[bx, 3] = np.linalg.norm(g[bx, 12:15], axis=1)
     el = kind == ELLIPSOID
     bs[el, 3] = np.max(g[el, 12:15], axis=1)
+    tri = kind == TRIANGLE
+    if np.any(tri):
+        bs[tri] = _triangle_spheres(g[tri])
     return bs
+
+
+def _triangle_spheres(g: np.ndarray) -> np.ndarray:
+    """(m, 4) centroid and radius of the triangles in geom rows ``g``."""
+    a, b, c = g[:, 0:3], g[:, 3:6], g[:, 6:9]
+    out = np.empty((len(g), 4))
+    ctr = out[:, 0:3]
+    np.add(a, b, out=ctr)
+    ctr += c
+    ctr *= 1.0 / 3.0
+    r2 = np.maximum(np.maximum(_sq(a - ctr), _sq(b - ctr)), _sq(c - ctr))
+    np.sqrt(r2, out=out[:, 3])
+    return out
+
+
+def _sq(d: np.ndarray) -> np.ndarray:
+    return d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]
+
+
+def pack_triangles(vertices: np.ndarray, normals: np.ndarray, triangles: np.ndarray, label: np.ndarray,
+                   material: np.ndarray) -> PackedScene:
+    """A packed scene of triangles, vectorised (no Primitive objects): ``vertices`` and unit
+    vertex ``normals`` (n, 3), ``triangles`` (m, 3) vertex indices, per-triangle ``label`` and
+    ``material`` (m,). Raises ``ValueError`` on mismatched shapes or out-of-range indices."""
+    V = np.asarray(vertices, dtype=np.float64)
+    N = np.asarray(normals, dtype=np.float64)
+    F = np.asarray(triangles, dtype=np.int64)
+    m = len(F)
+    if V.shape != N.shape or V.ndim != 2 or V.shape[1] != 3 or F.ndim != 2 or F.shape[1] != 3:
+        raise ValueError(f"pack_triangles: vertices {V.shape}, normals {N.shape}, triangles {F.shape}")
+    if m and (F.min() < 0 or F.max() >= len(V)):
+        raise ValueError(f"pack_triangles: triangle indices outside 0..{len(V) - 1}")
+    if np.shape(label) != (m,) or np.shape(material) != (m,):
+        raise ValueError(f"pack_triangles: {m} triangles but labels {np.shape(label)}, materials {np.shape(material)}")
+    g, bs = _gather_triangles(V, N, F)
+    kind = np.full(m, TRIANGLE, dtype=np.int32)
+    return PackedScene(kind, g, bs, np.asarray(label, np.uint8), np.asarray(material, np.int32))
+
+
+@njit(cache=True)
+def _gather_triangles(V, N, F):
+    """Geom rows (m, GEOM_SIZE) and bounding spheres (m, 4) of triangles ``F`` (one pass)."""
+    m = F.shape[0]
+    g = np.zeros((m, GEOM_SIZE))
+    bs = np.empty((m, 4))
+    for i in range(m):
+        for k in range(3):
+            for a in range(3):
+                g[i, 3 * k + a] = V[F[i, k], a]
+                g[i, 9 + 3 * k + a] = N[F[i, k], a]
+        r2 = 0.0
+        for a in range(3):
+            bs[i, a] = (g[i, a] + g[i, 3 + a] + g[i, 6 + a]) / 3.0
+        for k in range(3):
+            d = 0.0
+            for a in range(3):
+                e = g[i, 3 * k + a] - bs[i, a]
+                d += e * e
+            r2 = max(r2, d)
+        bs[i, 3] = np.sqrt(r2)
+    return g, bs
 
 
 def pack(prims: list[Primitive]) -> PackedScene:
@@ -131,6 +198,13 @@ def to_camera(scene: PackedScene, T_cam_world: np.ndarray) -> PackedScene:
     g[cap, 3:6] = scene.geom[cap, 3:6] @ R.T + t
     pl = k == PLANE
     g[pl, 3:6] = scene.geom[pl, 3:6] @ R.T
+    tri = k == TRIANGLE
+    if np.any(tri):
+        gt = scene.geom[tri]
+        v = gt[:, 0:9].reshape(-1, 3) @ R.T + t
+        n = gt[:, 9:18].reshape(-1, 3) @ R.T
+        g[tri, 0:9] = v.reshape(-1, 9)
+        g[tri, 9:18] = n.reshape(-1, 9)
     ori = (k == BOX) | (k == ELLIPSOID)
     if np.any(ori):
         # local = Rl (x_w - c_w) = Rl R^T (x_c - c_c): the new world->local rotation is Rl R^T.

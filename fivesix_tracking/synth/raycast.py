@@ -4,6 +4,12 @@ Rays start at the optical centre with direction (x, y, 1), so the hit parameter 
 depth z directly. Each primitive is only tested inside the pixel rectangle its bounding
 sphere projects to, which is what makes a person-sized object cheap to add to a cached
 static background (see :func:`raycast_into`).
+
+Triangles (the skinned body, ``synth.mesh_body``) go through a per-frame uniform grid in image
+space instead: each triangle is binned into the 16x16-pixel tiles its projected bounding box
+touches, and each tile (one thread, so no two threads write a pixel) tests only its own
+triangles, only inside their boxes. The result is the same first hit as testing every
+triangle against every ray (``test_raycast.py`` checks it against that brute force).
 """
 
 from __future__ import annotations
@@ -13,10 +19,11 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .primitives import BOX, CAPSULE, ELLIPSOID, PLANE, SPHERE, PackedScene
+from .primitives import BOX, CAPSULE, ELLIPSOID, PLANE, SPHERE, TRIANGLE, PackedScene
 
 NEAR = 0.05
 INF = np.inf
+TILE = 16  # pixels per side of a grid tile for triangles
 
 
 @njit(cache=True, inline="always")
@@ -232,6 +239,8 @@ def _rects(kind, geom, bsphere, fx, fy, cx, cy, W, H):
             g = geom[i]
             _sphere_rect(g[0], g[1], g[2], g[6], fx, fy, cx, cy, W, H, out[i])
             _sphere_rect(g[3], g[4], g[5], g[6], fx, fy, cx, cy, W, H, out[i])
+        elif kind[i] == TRIANGLE:
+            _triangle_rect(geom[i], fx, fy, cx, cy, W, H, out[i])
         else:
             b = bsphere[i]
             _sphere_rect(b[0], b[1], b[2], b[3], fx, fy, cx, cy, W, H, out[i])
@@ -239,13 +248,15 @@ def _rects(kind, geom, bsphere, fx, fy, cx, cy, W, H):
 
 
 @njit(cache=True, parallel=True)
-def _cast(kind, geom, rects, fx, fy, cx, cy, depth, prim, normal, offset):
+def _cast(kind, geom, rects, ids, fx, fy, cx, cy, depth, prim, normal, offset):
+    """First hits of the analytic primitives ``ids`` (rows of ``kind``/``geom``/``rects``)."""
     H = depth.shape[0]
-    n = kind.shape[0]
+    n = ids.shape[0]
     for v in prange(H):
         nbuf = np.empty(3)
         dy = (v - cy) / fy
-        for i in range(n):
+        for q in range(n):
+            i = ids[q]
             if v < rects[i, 2] or v >= rects[i, 3]:
                 continue
             g = geom[i]
@@ -259,6 +270,180 @@ def _cast(kind, geom, rects, fx, fy, cx, cy, depth, prim, normal, offset):
                     normal[v, u, 0] = nbuf[0]
                     normal[v, u, 1] = nbuf[1]
                     normal[v, u, 2] = nbuf[2]
+
+
+@njit(cache=True)
+def _triangle_rect(g, fx, fy, cx, cy, W, H, out):
+    """Pixel rectangle [u0, u1) x [v0, v1) of a triangle's projection (one pixel of margin);
+    the whole image when it crosses the near plane, empty when it lies behind it."""
+    zmin = min(g[2], min(g[5], g[8]))
+    if zmin <= NEAR:
+        if max(g[2], max(g[5], g[8])) > NEAR:
+            out[0] = 0
+            out[1] = W
+            out[2] = 0
+            out[3] = H
+        return
+    umin = INF
+    umax = -INF
+    vmin = INF
+    vmax = -INF
+    for k in range(3):
+        u = g[3 * k] / g[3 * k + 2] * fx + cx
+        v = g[3 * k + 1] / g[3 * k + 2] * fy + cy
+        umin = min(umin, u)
+        umax = max(umax, u)
+        vmin = min(vmin, v)
+        vmax = max(vmax, v)
+    out[0] = max(0, min(W, int(math.floor(umin))))
+    out[1] = max(0, min(W, int(math.ceil(umax)) + 1))
+    out[2] = max(0, min(H, int(math.floor(vmin))))
+    out[3] = max(0, min(H, int(math.ceil(vmax)) + 1))
+
+
+@njit(cache=True)
+def _tri_setup(geom, ids):
+    """Per triangle ``ids[q]``: the edge planes through the optical centre (b x c, c x a, a x b)
+    and det[a, b, c]. For a ray d from the origin the barycentric weights are proportional to
+    (d.(b x c), d.(c x a), d.(a x b)), their sum is d.n, and the hit is at t = det / (d.n)."""
+    out = np.empty((ids.shape[0], 10))
+    for q in range(ids.shape[0]):
+        g = geom[ids[q]]
+        ax, ay, az, bx, by, bz, cx, cy, cz = g[0], g[1], g[2], g[3], g[4], g[5], g[6], g[7], g[8]
+        out[q, 0] = by * cz - bz * cy
+        out[q, 1] = bz * cx - bx * cz
+        out[q, 2] = bx * cy - by * cx
+        out[q, 3] = cy * az - cz * ay
+        out[q, 4] = cz * ax - cx * az
+        out[q, 5] = cx * ay - cy * ax
+        out[q, 6] = ay * bz - az * by
+        out[q, 7] = az * bx - ax * bz
+        out[q, 8] = ax * by - ay * bx
+        out[q, 9] = ax * out[q, 0] + ay * out[q, 1] + az * out[q, 2]
+    return out
+
+
+@njit(cache=True, inline="always")
+def _tri_t(s, dx, dy):
+    """Hit parameter of the ray (dx, dy, 1) on a set-up triangle ``s`` (INF if none), and its
+    barycentric weights of b and c."""
+    wa = s[0] * dx + s[1] * dy + s[2]
+    wb = s[3] * dx + s[4] * dy + s[5]
+    wc = s[6] * dx + s[7] * dy + s[8]
+    if not ((wa >= 0.0 and wb >= 0.0 and wc >= 0.0) or (wa <= 0.0 and wb <= 0.0 and wc <= 0.0)):
+        return INF, 0.0, 0.0
+    den = wa + wb + wc
+    if den == 0.0:
+        return INF, 0.0, 0.0
+    t = s[9] / den
+    if t <= NEAR:
+        return INF, 0.0, 0.0
+    return t, wb / den, wc / den
+
+
+@njit(cache=True, inline="always")
+def _tri_normal(g, bu, bv, dx, dy, normal, v, u):
+    """Write the barycentric blend of the vertex normals, turned to face the ray, at (v, u)."""
+    bw = 1.0 - bu - bv
+    nx = bw * g[9] + bu * g[12] + bv * g[15]
+    ny = bw * g[10] + bu * g[13] + bv * g[16]
+    nz = bw * g[11] + bu * g[14] + bv * g[17]
+    nn = math.sqrt(nx * nx + ny * ny + nz * nz)
+    if nn < 1e-12:  # degenerate normals: the face normal
+        e1x, e1y, e1z = g[3] - g[0], g[4] - g[1], g[5] - g[2]
+        e2x, e2y, e2z = g[6] - g[0], g[7] - g[1], g[8] - g[2]
+        nx = e1y * e2z - e1z * e2y
+        ny = e1z * e2x - e1x * e2z
+        nz = e1x * e2y - e1y * e2x
+        nn = max(math.sqrt(nx * nx + ny * ny + nz * nz), 1e-300)
+    if nx * dx + ny * dy + nz > 0.0:
+        nn = -nn
+    normal[v, u, 0] = nx / nn
+    normal[v, u, 1] = ny / nn
+    normal[v, u, 2] = nz / nn
+
+
+@njit(cache=True)
+def _bin_tiles(rects, ids, W, H, tile):
+    """CSR lists of the triangles per image tile: (starts (n_tiles + 1,), items), items being
+    positions q in ``ids`` (ascending within a tile, as the brute force visits them)."""
+    ntx = (W + tile - 1) // tile
+    nty = (H + tile - 1) // tile
+    counts = np.zeros(ntx * nty + 1, dtype=np.int64)
+    for q in range(ids.shape[0]):
+        r = rects[ids[q]]
+        if r[0] >= r[1] or r[2] >= r[3]:
+            continue
+        for ty in range(r[2] // tile, (r[3] - 1) // tile + 1):
+            for tx in range(r[0] // tile, (r[1] - 1) // tile + 1):
+                counts[ty * ntx + tx + 1] += 1
+    starts = np.cumsum(counts)
+    fill = starts[:-1].copy()
+    items = np.empty(starts[-1], dtype=np.int64)
+    for q in range(ids.shape[0]):
+        r = rects[ids[q]]
+        if r[0] >= r[1] or r[2] >= r[3]:
+            continue
+        for ty in range(r[2] // tile, (r[3] - 1) // tile + 1):
+            for tx in range(r[0] // tile, (r[1] - 1) // tile + 1):
+                k = ty * ntx + tx
+                items[fill[k]] = q
+                fill[k] += 1
+    return starts, items
+
+
+@njit(cache=True, parallel=True)
+def _cast_tiles(geom, ids, setup, rects, starts, items, tile, fx, fy, cx, cy, depth, prim, normal, offset):
+    """First hits of the binned triangles, one tile per thread."""
+    H, W = depth.shape
+    ntx = (W + tile - 1) // tile
+    n_tiles = starts.shape[0] - 1
+    for k in prange(n_tiles):
+        if starts[k] == starts[k + 1]:
+            continue
+        tu0 = (k % ntx) * tile
+        tv0 = (k // ntx) * tile
+        tu1 = min(W, tu0 + tile)
+        tv1 = min(H, tv0 + tile)
+        for p in range(starts[k], starts[k + 1]):
+            q = items[p]
+            i = ids[q]
+            s = setup[q]
+            for v in range(max(tv0, rects[i, 2]), min(tv1, rects[i, 3])):
+                dy = (v - cy) / fy
+                for u in range(max(tu0, rects[i, 0]), min(tu1, rects[i, 1])):
+                    dx = (u - cx) / fx
+                    t, bu, bv = _tri_t(s, dx, dy)
+                    if t < depth[v, u]:
+                        depth[v, u] = t
+                        prim[v, u] = i + offset
+                        _tri_normal(geom[i], bu, bv, dx, dy, normal, v, u)
+
+
+@njit(cache=True)
+def _cast_brute(geom, ids, fx, fy, cx, cy, depth, prim, normal, offset):
+    """Reference for the tile grid: every triangle ``ids`` against every pixel (tests only)."""
+    H, W = depth.shape
+    setup = _tri_setup(geom, ids)
+    for v in range(H):
+        dy = (v - cy) / fy
+        for u in range(W):
+            dx = (u - cx) / fx
+            for q in range(ids.shape[0]):
+                t, bu, bv = _tri_t(setup[q], dx, dy)
+                if t < depth[v, u]:
+                    depth[v, u] = t
+                    prim[v, u] = ids[q] + offset
+                    _tri_normal(geom[ids[q]], bu, bv, dx, dy, normal, v, u)
+
+
+def cast_triangles_brute(hits: "Hits", scene_cam: PackedScene, fx: float, fy: float, cx: float, cy: float,
+                         offset: int = 0) -> "Hits":
+    """Every triangle of ``scene_cam`` against every pixel of ``hits`` (slow; the reference the
+    tile grid of :func:`raycast_into` is tested against)."""
+    tris = np.flatnonzero(scene_cam.kind == TRIANGLE)
+    _cast_brute(scene_cam.geom, tris, fx, fy, cx, cy, hits.depth, hits.prim, hits.normal, offset)
+    return hits
 
 
 class Hits:
@@ -288,8 +473,17 @@ def raycast_into(hits: Hits, scene_cam: PackedScene, fx: float, fy: float, cx: f
         return hits
     H, W = hits.depth.shape
     rects = _rects(scene_cam.kind, scene_cam.geom, scene_cam.bsphere, fx, fy, cx, cy, W, H)
-    _cast(scene_cam.kind, scene_cam.geom, rects, fx, fy, cx, cy, hits.depth, hits.prim,
-          hits.normal, offset)
+    is_tri = scene_cam.kind == TRIANGLE
+    other = np.flatnonzero(~is_tri)
+    if len(other):
+        _cast(scene_cam.kind, scene_cam.geom, rects, other, fx, fy, cx, cy, hits.depth, hits.prim,
+              hits.normal, offset)
+    tris = np.flatnonzero(is_tri)
+    if len(tris):
+        starts, items = _bin_tiles(rects, tris, W, H, TILE)
+        setup = _tri_setup(scene_cam.geom, tris)
+        _cast_tiles(scene_cam.geom, tris, setup, rects, starts, items, TILE, fx, fy, cx, cy, hits.depth, hits.prim,
+                    hits.normal, offset)
     return hits
 
 

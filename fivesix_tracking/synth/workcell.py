@@ -22,6 +22,7 @@ from ..transforms import axis_angle, homogeneous, invert
 from . import labels as L
 from .body import Clothing, person_primitives
 from .materials import palette
+from .mesh_body import MeshBody
 from .primitives import PackedScene, pack, to_camera
 from .raycast import Hits, raycast, raycast_into
 from .rig import SimCamera, default_rig
@@ -32,6 +33,7 @@ from .timing import EPOCH_NS, CameraClock, TimingModel, frame_times, make_clocks
 
 COLOUR_SCALE = 1.0 / 3.0  # the colour camera is rendered at 640x360 (of 1920x1080)
 OBSERVED_MIN_PIXELS = 40
+BODIES = ("capsules", "mesh")
 
 # Which labels show each joint: a joint is observed when enough valid-depth pixels of the
 # limb ending in it are seen by at least one camera.
@@ -87,6 +89,8 @@ class Sequence:
     seed: int = 0
     name: str = "sequence"
     meta: dict = field(default_factory=dict)
+    #: the person's body: "capsules" (``synth.body``) or "mesh" (``synth.mesh_body``, skinned)
+    body: str = "capsules"
 
 
 class Workcell:
@@ -107,6 +111,9 @@ class Workcell:
         else:
             self.clothing, street = Clothing.surgical(r), None
         self.colours, self.albedo = palette(street)
+        if seq.body not in BODIES:
+            raise ValueError(f"Sequence {seq.name}: body must be one of {BODIES}, got {seq.body!r}")
+        self.mesh_body = MeshBody(seq.subject, self.clothing) if seq.body == "mesh" else None
         self.static = pack(static_primitives())
         self.clocks = make_clocks(len(self.rig), r, timing)
         self.robot_phase = float(r.uniform(0, 2 * np.pi))
@@ -145,9 +152,11 @@ class Workcell:
         return np.asarray(self.seq.motion.joints(float(t)), dtype=np.float64).reshape(N_JOINTS, 3)
 
     def _dynamic(self, t: float, tools) -> PackedScene:
-        prims = person_primitives(self.joints_at(t), self.seq.subject, self.clothing, t)
-        prims += tool_primitives(tools) + robot_primitives(t, self.robot_phase)
-        return pack(prims)
+        j = self.joints_at(t)
+        prims = tool_primitives(tools) + robot_primitives(t, self.robot_phase)
+        if self.mesh_body is None:
+            return pack(person_primitives(j, self.seq.subject, self.clothing, t) + prims)
+        return PackedScene.concat(self.mesh_body.packed(j, t), pack(prims))
 
     def _render(self, hits0: Hits, dyn: PackedScene, T: np.ndarray, K: np.ndarray) -> Hits:
         hits = hits0.copy()
