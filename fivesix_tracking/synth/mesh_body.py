@@ -82,8 +82,10 @@ def load_mesh() -> _Data:
     with resources.files("fivesix_tracking.data").joinpath("body_mesh.npz").open("rb") as fh:
         z = np.load(fh)
         names = [str(x) for x in z["delta_names"]]
+        w = z["weights"].astype(np.float64)
+        w /= w.sum(axis=1, keepdims=True)  # stored as float16: make each row sum to 1 again
         return _Data(
-            z["vertices"].astype(np.float64), z["triangles"].astype(np.int64), z["weights"].astype(np.float64),
+            z["vertices"].astype(np.float64), z["triangles"].astype(np.int64), w,
             z["region"].astype(np.int64), z["side"].astype(np.int64),
             z["skirt_vertices"].astype(np.float64), z["skirt_triangles"].astype(np.int64),
             {str(k): v.astype(np.float64) for k, v in zip(z["joint_names"], z["joint_positions"])},

@@ -59,9 +59,17 @@ def torso_axes(j: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def _bend_normal(u: np.ndarray, f: np.ndarray, fwd: np.ndarray, up: np.ndarray) -> np.ndarray:
     """Normal of the elbow's bend plane (upper arm ``u``, forearm ``f``), continued smoothly to a
     straight arm: a straight arm bends towards the torso's front (the forearm flexes forwards),
-    failing that upwards."""
-    n = np.cross(_unit(u), _unit(f)) + 0.25 * np.cross(_unit(u), fwd) + 0.05 * np.cross(_unit(u), up)
-    return _unit(n)
+    failing that upwards. Bent more than 12 deg it is exactly the bend plane's normal, so a
+    forearm turning in that plane turns its vertices rigidly."""
+    uu = _unit(u)
+    c = np.cross(uu, _unit(f))
+    s = np.linalg.norm(c)
+    hint = _unit(np.cross(uu, fwd) + 0.2 * np.cross(uu, up))
+    w = float(np.clip((s - 0.05) / 0.15, 0.0, 1.0))
+    w = w * w * (3.0 - 2.0 * w)  # smoothstep from sin 0.05 to 0.2
+    if w >= 1.0:
+        return c / s
+    return _unit(w * (c / max(s, 1e-12)) + (1.0 - w) * hint)
 
 
 def bone_frames(j: np.ndarray, hip_drop: float, table: tuple | None = None,
