@@ -154,6 +154,19 @@ def pack_triangles(vertices: np.ndarray, normals: np.ndarray, triangles: np.ndar
 
 
 @njit(cache=True)
+def _move_triangles(src, rows, R, t, dst):
+    """Rows ``rows`` of ``dst``: the triangles of ``src`` rotated by R and moved by t (normals
+    rotated only)."""
+    for q in range(rows.shape[0]):
+        i = rows[q]
+        for k in range(6):
+            o = 3 * k
+            x, y, z = src[i, o], src[i, o + 1], src[i, o + 2]
+            for a in range(3):
+                dst[i, o + a] = R[a, 0] * x + R[a, 1] * y + R[a, 2] * z + (t[a] if k < 3 else 0.0)
+
+
+@njit(cache=True)
 def _gather_triangles(V, N, F):
     """Geom rows (m, GEOM_SIZE) and bounding spheres (m, 4) of triangles ``F`` (one pass)."""
     m = F.shape[0]
@@ -198,13 +211,9 @@ def to_camera(scene: PackedScene, T_cam_world: np.ndarray) -> PackedScene:
     g[cap, 3:6] = scene.geom[cap, 3:6] @ R.T + t
     pl = k == PLANE
     g[pl, 3:6] = scene.geom[pl, 3:6] @ R.T
-    tri = k == TRIANGLE
-    if np.any(tri):
-        gt = scene.geom[tri]
-        v = gt[:, 0:9].reshape(-1, 3) @ R.T + t
-        n = gt[:, 9:18].reshape(-1, 3) @ R.T
-        g[tri, 0:9] = v.reshape(-1, 9)
-        g[tri, 9:18] = n.reshape(-1, 9)
+    tri = np.flatnonzero(k == TRIANGLE)
+    if len(tri):
+        _move_triangles(scene.geom, tri, np.ascontiguousarray(R), np.ascontiguousarray(t), g)
     ori = (k == BOX) | (k == ELLIPSOID)
     if np.any(ori):
         # local = Rl (x_w - c_w) = Rl R^T (x_c - c_c): the new world->local rotation is Rl R^T.
