@@ -249,3 +249,18 @@ def test_hits_on_the_mesh_are_the_bodys_labels():
     labs = scene.label[hits.prim[hit]]
     assert set(np.unique(labs)) >= {L.TORSO, L.HEAD, L.R_HAND, L.L_HAND}
     assert N_JOINTS == 9 and L_ELBOW == 7 and L_WRIST == 8
+
+
+def test_body_switch_on_the_command_line(tmp_path, capsys):
+    from fivesix_tracking.cli import build_parser, main
+
+    p = build_parser()
+    assert p.parse_args(["synth", "--subject", "1", "--action", "1", "--body", "mesh", "--out", "x"]).body == "mesh"
+    assert p.parse_args(["eval", "--dataset", "5six", "--body", "capsules"]).body == "capsules"
+    with pytest.raises(SystemExit):
+        p.parse_args(["synth", "--subject", "1", "--action", "1", "--body", "statue", "--out", "x"])
+    assert "invalid choice" in capsys.readouterr().err
+    out = tmp_path / "s"
+    assert main(["synth", "--subject", "2", "--action", "6", "--frames", "1", "--no-points", "--body", "mesh",
+                 "--out", str(out)]) == 0
+    assert (out / "groundtruth.csv").exists()

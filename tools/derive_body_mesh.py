@@ -12,8 +12,8 @@ folder is read: the rest of the wheel is Apache-2.0 code we do not use.
 
 What it changes (also in ``fivesix_tracking/data/SOURCE.md``): decimeters, y-up -> metres in our
 frame (+X forward, +Y the person's left, +Z up, feet on z = 0); quads -> triangles; decimated by
-vertex clustering on a ``--cell`` grid, never merging vertices of different body regions (so
-the arms do not web to the torso, the legs to each other; fingers do merge: a mitten hand);
+vertex clustering on a ``--cell`` grid (finer on the hands), never merging vertices of
+different body regions (so the arms do not web to the torso, the legs to each other);
 the 163 bones' weights summed onto our 11 skinning bones (``synth.skinning``); a surface region
 per vertex; the targets' deltas decimated the same way.
 """
@@ -122,9 +122,11 @@ def read_target(path: Path, n: int) -> np.ndarray:
     return d
 
 
-def cluster(v: np.ndarray, key: np.ndarray, tris: np.ndarray, cell: float):
-    """Vertex clustering: vertices sharing (key, grid cell) merge into their mean.
-    Returns (cluster index per vertex, n clusters, triangles over clusters)."""
+def cluster(v: np.ndarray, key: np.ndarray, tris: np.ndarray, cell):
+    """Vertex clustering: vertices sharing (key, grid cell) merge into their mean; ``cell`` is
+    one size or one per vertex. Returns (cluster index per vertex, n clusters, triangles over
+    clusters)."""
+    cell = np.broadcast_to(np.asarray(cell, dtype=float), (len(v),))[:, None]
     g = np.floor(v / cell).astype(np.int64)
     code = np.column_stack([key, g])
     _, inv = np.unique(code, axis=0, return_inverse=True)
@@ -149,6 +151,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("mpfb2", type=Path, help="the wheel's anny/data/mpfb2 folder")
     ap.add_argument("--cell", type=float, default=0.024, help="clustering cell (m)")
+    ap.add_argument("--hand-cell", type=float, default=0.4, help="the hands' cell, a fraction of --cell")
     ap.add_argument("--out", type=Path, default=ROOT / "fivesix_tracking" / "data" / "body_mesh.npz")
     a = ap.parse_args()
     src = a.mpfb2
@@ -191,7 +194,9 @@ def main() -> None:
     key = region * 3 + side
     keep = np.zeros(n, bool)
     keep[body_idx] = True
-    inv, m, F = cluster(V[keep], key[keep], np.searchsorted(body_idx, body_tris), a.cell)
+    # the hands finer: two sheets of a finger closer than a cell would collapse into holes
+    cells = np.where(region[body_idx] == REG["hand"], a.cell * a.hand_cell, a.cell)
+    inv, m, F = cluster(V[keep], key[keep], np.searchsorted(body_idx, body_tris), cells)
     allm = np.ones(len(body_idx), bool)
     Vd = reduce_mean(inv, m, V[body_idx], allm)
     Wd = reduce_mean(inv, m, W[body_idx], allm)

@@ -1,7 +1,7 @@
 """The person as a skinned triangle mesh: the CC0 MakeHuman body, fitted to a subject, dressed.
 
 The mesh (``data/body_mesh.npz``, derived by ``tools/derive_body_mesh.py``; origin and licence in
-``data/SOURCE.md``) is the MakeHuman base body decimated to about 6000 triangles with its skin
+``data/SOURCE.md``) is the MakeHuman base body decimated to about 7000 triangles with its skin
 weights summed onto our 11 skinning bones (``synth.skinning``). Per sequence, :class:`MeshBody`
 gives it a sex, age and weight (MakeHuman macro targets), fits it to the subject's height,
 shoulder width, bone lengths, torso and limb girths (one affine map per bone, blended with the
