@@ -409,9 +409,31 @@ def _cast_tiles(geom, ids, setup, rects, starts, items, tile, fx, fy, cx, cy, de
             q = items[p]
             i = ids[q]
             s = setup[q]
+            sgn = 1.0 if s[9] >= 0.0 else -1.0  # in front of the camera the weights share det's sign
             for v in range(max(tv0, rects[i, 2]), min(tv1, rects[i, 3])):
                 dy = (v - cy) / fy
-                for u in range(max(tu0, rects[i, 0]), min(tu1, rects[i, 1])):
+                # the row's span where all three weights can have that sign (each is linear in
+                # dx), one pixel wider for rounding: the full test below decides every pixel
+                lo = -INF
+                hi = INF
+                for e in range(3):
+                    a = sgn * s[3 * e]
+                    b = sgn * (s[3 * e + 1] * dy + s[3 * e + 2])
+                    if a > 0.0:
+                        lo = max(lo, -b / a)
+                    elif a < 0.0:
+                        hi = min(hi, -b / a)
+                    elif b < 0.0:
+                        hi = -INF
+                if lo > hi:
+                    continue
+                u0 = max(tu0, rects[i, 0])
+                u1 = min(tu1, rects[i, 1])
+                if lo > -INF:
+                    u0 = max(u0, int(math.floor(lo * fx + cx)) - 1)
+                if hi < INF:
+                    u1 = min(u1, int(math.ceil(hi * fx + cx)) + 2)
+                for u in range(u0, u1):
                     dx = (u - cx) / fx
                     t, bu, bv = _tri_t(s, dx, dy)
                     if t < depth[v, u]:

@@ -11,7 +11,10 @@ the roll of upper arm and forearm, and a hand above the table top is laid flat o
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 
 from ..joints import CHEST, HEAD, L_ELBOW, L_SHOULDER, L_WRIST, NECK, R_ELBOW, R_SHOULDER, R_WRIST
 
@@ -22,8 +25,13 @@ BONE_NAMES = ("pelvis", "torso", "head", "right_clavicle", "right_upper_arm", "r
               "left_clavicle", "left_upper_arm", "left_forearm", "left_hand")
 
 
+def _cross(a, b) -> np.ndarray:
+    # np.cross costs ~10x this on single 3-vectors (as in body.py), and a pose calls it ~40 times
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def _unit(v: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(v)
+    n = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
     return v / n if n > 1e-12 else v
 
 
@@ -31,7 +39,7 @@ def _frame(origin: np.ndarray, x: np.ndarray, y_hint: np.ndarray) -> np.ndarray:
     """4x4 bone->world transform: columns x (unit ``x``), y (``y_hint`` made orthogonal), z."""
     x = _unit(x)
     y = _unit(y_hint - np.dot(y_hint, x) * x)
-    z = np.cross(x, y)
+    z = _cross(x, y)
     T = np.eye(4)
     T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, y, z, origin
     return T
@@ -39,9 +47,9 @@ def _frame(origin: np.ndarray, x: np.ndarray, y_hint: np.ndarray) -> np.ndarray:
 
 def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The rotation (3, 3) taking unit vector ``a`` to unit vector ``b`` about ``a x b``."""
-    v = np.cross(a, b)
+    v = _cross(a, b)
     c = float(np.dot(a, b))
-    if np.linalg.norm(v) < 1e-12:
+    if float(v @ v) < 1e-24:
         return np.eye(3)
     K = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
     return np.eye(3) + K + K @ K / (1.0 + c)
@@ -53,7 +61,7 @@ def torso_axes(j: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     left = _unit(j[L_SHOULDER] - j[R_SHOULDER])
     up = j[NECK] - j[CHEST]
     up = _unit(up - np.dot(up, left) * left)
-    return np.cross(left, up), left, up
+    return _cross(left, up), left, up
 
 
 def _bend_normal(u: np.ndarray, f: np.ndarray, fwd: np.ndarray, up: np.ndarray) -> np.ndarray:
@@ -62,9 +70,9 @@ def _bend_normal(u: np.ndarray, f: np.ndarray, fwd: np.ndarray, up: np.ndarray) 
     failing that upwards. Bent more than 12 deg it is exactly the bend plane's normal, so a
     forearm turning in that plane turns its vertices rigidly."""
     uu = _unit(u)
-    c = np.cross(uu, _unit(f))
-    s = np.linalg.norm(c)
-    hint = _unit(np.cross(uu, fwd) + 0.2 * np.cross(uu, up))
+    c = _cross(uu, _unit(f))
+    s = math.sqrt(float(c @ c))
+    hint = _unit(_cross(uu, fwd) + 0.2 * _cross(uu, up))
     w = float(np.clip((s - 0.05) / 0.15, 0.0, 1.0))
     w = w * w * (3.0 - 2.0 * w)  # smoothstep from sin 0.05 to 0.2
     if w >= 1.0:
@@ -85,7 +93,7 @@ def bone_frames(j: np.ndarray, hip_drop: float, table: tuple | None = None,
     out[TORSO] = _frame(j[CHEST], fwd, left)
     hip = j[CHEST] - hip_drop * up
     heading = np.array([fwd[0], fwd[1], 0.0])
-    if np.linalg.norm(heading) < 1e-6:
+    if abs(heading[0]) + abs(heading[1]) < 1e-6:
         heading = np.array([1.0, 0.0, 0.0])
     out[PELVIS] = _frame(hip, heading, np.array([-heading[1], heading[0], 0.0]))
     out[HEADB] = _frame(j[NECK], j[HEAD] - j[NECK], -fwd)
@@ -128,17 +136,35 @@ def skin(vertices: np.ndarray, weights: np.ndarray, mats: np.ndarray) -> np.ndar
     ``vertices`` (n, 3), ``weights`` (n, B) rows summing to 1, ``mats`` (B, 3, 4); returns (n, 3).
     Raises ``ValueError`` on mismatched shapes.
     """
-    v = np.asarray(vertices, dtype=np.float64)
-    w = np.asarray(weights, dtype=np.float64)
+    v = np.ascontiguousarray(vertices, dtype=np.float64)
+    w = np.ascontiguousarray(weights, dtype=np.float64)
     if v.ndim != 2 or v.shape[1] != 3 or w.shape != (len(v), len(mats)):
         raise ValueError(f"skin: vertices {v.shape}, weights {w.shape}, {len(mats)} bones do not match")
-    M = w @ mats.reshape(len(mats), 12)  # (n, 12): blended 3x4 per vertex
-    M = M.reshape(-1, 3, 4)
-    return np.einsum("nij,nj->ni", M[:, :, :3], v) + M[:, :, 3]
+    return _lbs(v, w, np.ascontiguousarray(mats, dtype=np.float64), True)
 
 
 def skin_normals(normals: np.ndarray, weights: np.ndarray, mats: np.ndarray) -> np.ndarray:
     """Rest normals (n, 3) carried by the blended rotations, renormalised."""
-    R = (weights @ mats[:, :, :3].reshape(len(mats), 9)).reshape(-1, 3, 3)
-    n = np.einsum("nij,nj->ni", R, normals)
-    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    n = _lbs(np.ascontiguousarray(normals, dtype=np.float64), np.ascontiguousarray(weights, dtype=np.float64),
+             np.ascontiguousarray(mats, dtype=np.float64), False)
+    return n / np.maximum(np.sqrt(np.sum(n * n, axis=1, keepdims=True)), 1e-12)
+
+
+@njit(cache=True)
+def _lbs(v, w, mats, translate):
+    """The blended 3x4 (or its 3x3 part, ``translate`` False) of each vertex applied to it."""
+    n = v.shape[0]
+    nb = mats.shape[0]
+    out = np.zeros((n, 3))
+    M = np.empty((3, 4))
+    for i in range(n):
+        M[:, :] = 0.0
+        for b in range(nb):
+            wb = w[i, b]
+            if wb != 0.0:
+                for r in range(3):
+                    for c in range(4):
+                        M[r, c] += wb * mats[b, r, c]
+        for r in range(3):
+            out[i, r] = M[r, 0] * v[i, 0] + M[r, 1] * v[i, 1] + M[r, 2] * v[i, 2] + (M[r, 3] if translate else 0.0)
+    return out
