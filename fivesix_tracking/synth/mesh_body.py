@@ -210,7 +210,12 @@ class MeshBody:
         maps[S.PELVIS] = affine(hip_m, hip_s, I3, (ratio_d ** 0.7, ratio_w ** 0.7, hs / hm))
         zt = (s.neck_height() - s.hip_height()) / (neck_m[2] - hip_m[2])
         maps[S.TORSO] = affine(chest_m, J[CHEST], I3, (ratio_d, ratio_w, zt))
-        maps[S.HEADB] = affine(neck_m, J[NECK], I3, (s.neck_length / np.linalg.norm(head_m - neck_m),) * 3)
+        # the head at the mesh's proportions (scaled with the neck-to-head-centre length), raised
+        # so that the skull's top is at the subject's standing height (less the hair): the
+        # subjects' neck and head span 18% of the height, MakeHuman's 15%, the neck takes it up
+        sh_ = s.neck_length / np.linalg.norm(head_m - neck_m)
+        rise = (hs - 0.012) - (J[NECK][2] + sh_ * (jm["head_top"][2] - neck_m[2]))
+        maps[S.HEADB] = affine(neck_m, J[NECK] + np.array([0.0, 0.0, max(rise, 0.0)]), I3, (sh_,) * 3)
         self.arm_axes = {}
         for sd, (sh, el, wr, bc, bu, bf, bh, nm) in {
             1: (R_SHOULDER, R_ELBOW, R_WRIST, S.R_CLAV, S.R_UPPER, S.R_FORE, S.R_HAND, "right"),
