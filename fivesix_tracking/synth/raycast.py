@@ -393,14 +393,12 @@ def _bin_tiles(rects, ids, W, H, tile):
 
 
 @njit(cache=True, parallel=True)
-def _cast_tiles(geom, ids, setup, rects, starts, items, tile, fx, fy, cx, cy, depth, prim, normal, offset):
-    """First hits of the binned triangles, one tile per thread."""
+def _cast_tiles(geom, ids, setup, rects, starts, items, tiles, tile, fx, fy, cx, cy, depth, prim, normal, offset):
+    """First hits of the binned triangles, one tile of ``tiles`` per thread."""
     H, W = depth.shape
     ntx = (W + tile - 1) // tile
-    n_tiles = starts.shape[0] - 1
-    for k in prange(n_tiles):
-        if starts[k] == starts[k + 1]:
-            continue
+    for j in prange(tiles.shape[0]):
+        k = tiles[j]
         tu0 = (k % ntx) * tile
         tv0 = (k // ntx) * tile
         tu1 = min(W, tu0 + tile)
@@ -484,6 +482,16 @@ class Hits:
         return h
 
 
+def _balanced_tiles(starts: np.ndarray) -> np.ndarray:
+    """The non-empty tiles, busiest first and dealt alternately into the two halves of the list:
+    numba's prange hands each thread a contiguous chunk, and the person fills only part of the
+    image, so tiles in image order would leave one core idle."""
+    counts = np.diff(starts)
+    active = np.flatnonzero(counts)
+    order = active[np.argsort(-counts[active], kind="stable")]
+    return np.concatenate([order[0::2], order[1::2]])
+
+
 def raycast_into(hits: Hits, scene_cam: PackedScene, fx: float, fy: float, cx: float, cy: float,
                  offset: int = 0) -> Hits:
     """Cast ``scene_cam`` (already in the camera frame) into ``hits`` with a z-test, in place.
@@ -504,8 +512,8 @@ def raycast_into(hits: Hits, scene_cam: PackedScene, fx: float, fy: float, cx: f
     if len(tris):
         starts, items = _bin_tiles(rects, tris, W, H, TILE)
         setup = _tri_setup(scene_cam.geom, tris)
-        _cast_tiles(scene_cam.geom, tris, setup, rects, starts, items, TILE, fx, fy, cx, cy, hits.depth, hits.prim,
-                    hits.normal, offset)
+        _cast_tiles(scene_cam.geom, tris, setup, rects, starts, items, _balanced_tiles(starts), TILE, fx, fy, cx, cy,
+                    hits.depth, hits.prim, hits.normal, offset)
     return hits
 
 
