@@ -278,16 +278,17 @@ class FusedCache:
         here = Path(__file__).parent
         h = hashlib.sha1()
         for p in sorted([*here.glob("synth/*.py"), *here.glob("detection/*.py"), here / "fusion.py",
-                         here / "pipeline.py", here / "set_assembler.py", here / "set_fusion.py", here / "sync.py"]):
+                         here / "pipeline.py", here / "set_assembler.py", here / "set_fusion.py", here / "sync.py",
+                         here / "data" / "body_mesh.npz"]):
             h.update(p.read_bytes())
         return h.hexdigest()[:12]
 
     def key(self, seq, cameras, detection, singles: bool = False, rig=None) -> str:
         """The cache key of ``seq`` detected with ``cameras`` and ``detection`` (and singles) on
         ``rig`` (a list of SimCamera, None: the default rig): its name and a hash of everything
-        that changes the clouds."""
+        that changes the clouds (the body model included)."""
         parts = (seq.name, seq.seed, seq.fps, seq.n_frames, sorted(cameras or []),
-                 sorted((detection or {}).items()), singles, self.code_hash())
+                 sorted((detection or {}).items()), singles, self.code_hash(), getattr(seq, "body", "capsules"))
         sig = rig_signature(rig)
         h = hashlib.sha1(repr(parts if sig is None else parts + (sig,)).encode())
         return f"{seq.name}-{h.hexdigest()[:16]}"
@@ -500,6 +501,8 @@ def detection_scores(args, text: bool = False):
                                  clips=getattr(args, "clips", None)):
             if args.frames:
                 seq.n_frames = min(seq.n_frames, args.frames)
+            if getattr(args, "body", None):
+                seq.body = args.body
             rows += detection_scores_sequence(seq, rig=rig, cameras=cams)
     s = summarise_detection(rows)
     if not text:
