@@ -28,8 +28,10 @@ from fivesix_tracking.synth.dataset import ACTIONS
 from fivesix_tracking.synth.subjects import SUBJECTS
 from fivesix_tracking.tracker import default_tracker as dt
 from fivesix_tracking.tracker.body_config import BodyConfig
-from fivesix_tracking.tracker.body_estimation import TorsoTracker
-from fivesix_tracking.tracker.profiles import make_config
+from fivesix_tracking.tracker.config import make_config
+from fivesix_tracking.tracker.prediction import JointPredictor
+from fivesix_tracking.tracker.torso import TorsoTracker
+from fivesix_tracking.tracker.torso_source import FixedTorsoState
 
 
 def true_yaw(j: np.ndarray) -> float:
@@ -70,7 +72,7 @@ class TrueTorso:
 
     def update(self, cloud, stamp_ns, arm_points=None):
         i = int(np.argmin(np.abs(self.d.gt_stamp - int(stamp_ns))))
-        return dt.FixedTorsoState(BodyConfig.from_joints(self.d.gt_joints[i]), **self.bones)
+        return FixedTorsoState(BodyConfig.from_joints(self.d.gt_joints[i]), **self.bones)
 
     def reset(self) -> None:
         pass
@@ -136,7 +138,7 @@ def run(datas: list, frames: int | None = None, true_torso: bool = False, markdo
     seqs, outs = [], []
     for d in datas:
         source = TrueTorso(d) if true_torso else Recording()
-        o = track_sequence(d, "default", tracker=dt.DefaultTracker(make_config("default"), torso=source))
+        o = track_sequence(d, "default", tracker=dt.DefaultTracker(make_config("default"), source, JointPredictor))
         outs.append(o)
         arms = score([d], [o], envelope=False)
         row = {"sequence": d.name, "accuracy_10cm": arms["accuracy_10cm"], "mean_error_mm": arms["mean_error_mm"],

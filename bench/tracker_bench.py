@@ -18,7 +18,7 @@ import numpy as np
 
 from fivesix_tracking.evaluation import detect_sequence
 from fivesix_tracking.synth.dataset import sequence
-from fivesix_tracking.tracker.profiles import build_tracker, make_config
+from fivesix_tracking.tracker import build_tracker, make_config
 
 
 def main() -> None:

@@ -207,7 +207,7 @@ def _eval_datas(args, progress_label=True):
 
 def cmd_eval(args: argparse.Namespace) -> int:
     from .evaluation import score, track_sequence
-    from .tracker.profiles import TrackerConfigError
+    from .tracker.config import TrackerConfigError
 
     if not args.bags and not args.dataset:
         print("fivesix eval: give bag directories or --dataset 5six", file=sys.stderr)
@@ -226,7 +226,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     if args.noise is not None:
         overrides["sigma_el"] = overrides["sigma_az"] = args.noise
     try:
-        from .tracker.profiles import make_config
+        from .tracker.config import make_config
 
         make_config(args.profile, **overrides)  # a bad value fails before any rendering
         datas = _eval_datas(args, progress_label=not args.json)

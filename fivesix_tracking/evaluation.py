@@ -21,7 +21,8 @@ from .joints import N_JOINTS
 from .metrics import TrackingMetrics
 from .pipeline import DetectionPipeline, events_from_bag, events_from_frames
 from .tracker.body_config import BodyConfig, body_config_from_dict, load_body_config
-from .tracker.profiles import build_tracker, make_config, needs_body
+from .tracker.config import make_config, needs_body
+from .tracker.profiles import build_tracker
 
 
 @dataclass

@@ -1,4 +1,4 @@
-"""Body estimation for the default profile (tracker/body_estimation.py): the torso from one cloud,
+"""Body estimation for the default profile (tracker/torso/): the torso from one cloud,
 followed over frames, the body's dimensions frozen, the bones measured.
 
 Most tests use clouds sampled on a body of known dimensions made of cylinders, a capsule and
@@ -14,9 +14,12 @@ import numpy as np
 import pytest
 
 from fivesix_tracking.joints import CHEST, HEAD, L_ELBOW, L_SHOULDER, L_WRIST, NECK, R_ELBOW, R_SHOULDER, R_WRIST
-from fivesix_tracking.tracker import body_estimation as be
+from fivesix_tracking.tracker import torso as be
 from fivesix_tracking.tracker.body_config import BodyConfig
 from fivesix_tracking.tracker.shapes import body_axes
+from fivesix_tracking.tracker.torso.state import (
+    CHEST_FRACTION, FOREARM_FRACTION, HAND_FRACTION, HEAD_FRACTION, HIP_FRACTION, NECK_FRACTION, SHOULDER_BELOW_NECK,
+    SHOULDER_WIDTH_FRACTION, UP, UPPER_ARM_FRACTION, _axes)
 
 # -- a synthetic body --------------------------------------------------------------------------
 
@@ -52,16 +55,16 @@ def _sphere(rng, c, r, density):
 
 def body_joints(H=1.75, sw=None, ua=None, fa=None, pose="start", yaw=0.0, pos=(0.0, 0.0), lean=0.0):
     """The nine joints of the module's rigid upper-body model (pivot at the hips), arms posed."""
-    sw = be.SHOULDER_WIDTH_FRACTION * H if sw is None else sw
-    ua = be.UPPER_ARM_FRACTION * H if ua is None else ua
-    fa = be.FOREARM_FRACTION * H if fa is None else fa
-    _, l, u = be._axes(yaw, lean)
-    hip = np.array([pos[0], pos[1], be.HIP_FRACTION * H])
-    up = lambda frac: hip + (frac - be.HIP_FRACTION) * H * u  # noqa: E731
+    sw = SHOULDER_WIDTH_FRACTION * H if sw is None else sw
+    ua = UPPER_ARM_FRACTION * H if ua is None else ua
+    fa = FOREARM_FRACTION * H if fa is None else fa
+    _, l, u = _axes(yaw, lean)
+    hip = np.array([pos[0], pos[1], HIP_FRACTION * H])
+    up = lambda frac: hip + (frac - HIP_FRACTION) * H * u  # noqa: E731
     j = np.zeros((9, 3))
-    j[CHEST], j[NECK], j[HEAD] = up(be.CHEST_FRACTION), up(be.NECK_FRACTION), up(be.HEAD_FRACTION)
-    sh = j[NECK] - be.SHOULDER_BELOW_NECK * u
-    f0, l0, _ = be._axes(yaw, 0.0)
+    j[CHEST], j[NECK], j[HEAD] = up(CHEST_FRACTION), up(NECK_FRACTION), up(HEAD_FRACTION)
+    sh = j[NECK] - SHOULDER_BELOW_NECK * u
+    f0, l0, _ = _axes(yaw, 0.0)
     for side, (s, e, w) in ((-1.0, (R_SHOULDER, R_ELBOW, R_WRIST)), (1.0, (L_SHOULDER, L_ELBOW, L_WRIST))):
         j[s] = sh + side * 0.5 * sw * l
         a = math.radians(70.0)
@@ -69,13 +72,13 @@ def body_joints(H=1.75, sw=None, ua=None, fa=None, pose="start", yaw=0.0, pos=(0
             ud = math.cos(a) * f0 + side * math.sin(a) * l0
             fd = math.sin(a) * f0 - side * math.cos(a) * l0
         elif pose == "down":  # hanging beside the trunk, forearms a little forward
-            ud = 0.05 * f0 + side * 0.15 * l0 - 0.98 * be.UP
-            fd = 0.35 * f0 + side * 0.05 * l0 - 0.93 * be.UP
+            ud = 0.05 * f0 + side * 0.15 * l0 - 0.98 * UP
+            fd = 0.35 * f0 + side * 0.05 * l0 - 0.93 * UP
         elif pose == "straight":  # hanging straight
-            ud = fd = 0.03 * f0 + side * 0.12 * l0 - 0.99 * be.UP
+            ud = fd = 0.03 * f0 + side * 0.12 * l0 - 0.99 * UP
         elif pose == "forward":  # both arms extended ahead
-            ud = 0.97 * f0 - 0.2 * be.UP
-            fd = 0.98 * f0 - 0.1 * be.UP
+            ud = 0.97 * f0 - 0.2 * UP
+            fd = 0.98 * f0 - 0.1 * UP
         else:
             raise ValueError(pose)
         ud, fd = ud / np.linalg.norm(ud), fd / np.linalg.norm(fd)
@@ -88,7 +91,7 @@ def body_cloud(j, H=1.75, r_arm=0.045, yaw=0.0, rng=None, density=4500.0, noise=
     """Points on a body of cylinders around joints ``j`` (9, 3): legs, an elliptic trunk, a
     shoulder capsule, neck, an ellipsoid head (top at H), arms with spheres at the joints, hands."""
     rng = np.random.default_rng(0) if rng is None else rng
-    R = np.stack(be._axes(yaw, 0.0))
+    R = np.stack(_axes(yaw, 0.0))
     c = j[CHEST]
     pts = []
     # legs
@@ -118,7 +121,7 @@ def body_cloud(j, H=1.75, r_arm=0.045, yaw=0.0, rng=None, density=4500.0, noise=
         pts.append(_sphere(rng, j[e], r_arm, density))
         pts.append(_cylinder(rng, j[e], j[w], r_arm * 0.85, density))
         d = (j[w] - j[e]) / np.linalg.norm(j[w] - j[e])
-        pts.append(_cylinder(rng, j[w], j[w] + be.HAND_FRACTION * H * d, 0.03, density))
+        pts.append(_cylinder(rng, j[w], j[w] + HAND_FRACTION * H * d, 0.03, density))
     P = np.concatenate(pts)
     # arms inside the trunk or the head are not seen: drop points inside the trunk's cylinder
     d = (P[:, :2] - c[:2]) @ R[:2, :2].T
@@ -174,7 +177,7 @@ def test_start_pose_arms_do_not_pull_the_torso():
     s = be.estimate_torso(body_cloud(j, H, yaw=yaw))
     assert np.linalg.norm(s.chest - j[CHEST]) < 0.02
     assert math.degrees(_yaw_err(s.yaw, yaw)) < 4.0
-    assert abs(s.shoulder_width - be.SHOULDER_WIDTH_FRACTION * H) < 0.02
+    assert abs(s.shoulder_width - SHOULDER_WIDTH_FRACTION * H) < 0.02
     assert np.linalg.norm(s.right_shoulder - j[R_SHOULDER]) < 0.03
 
 
@@ -357,7 +360,7 @@ def test_bones_freeze_and_keep_priors_without_elbows():
     for k in range(7):
         r = est.update(cloud, s, int(k * 0.2e9))
     assert r["frozen"] and est.frozen
-    assert r["upper_arm"] == pytest.approx(be.UPPER_ARM_FRACTION * s.height)  # straight arms: no elbow seen
+    assert r["upper_arm"] == pytest.approx(UPPER_ARM_FRACTION * s.height)  # straight arms: no elbow seen
     assert not r["measured"]["upper_arm"]
     r2 = est.update(body_cloud(body_joints(H, ua=0.40, pose="start"), H), s, int(2e9))
     assert r2["upper_arm"] == r["upper_arm"]  # frozen

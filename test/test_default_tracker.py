@@ -1,7 +1,7 @@
 """The ``default`` tracker (issue 6) on synthetic clouds built here: a person of surfaces (an
 elliptic trunk, a neck and head, two arms of cylinders with hands) sampled with points, posed by
 known joint trajectories. The tracker gets no body config and no start pose; the torso comes from
-:class:`~fivesix_tracking.tracker.body_estimation.TorsoTracker`.
+:class:`~fivesix_tracking.tracker.torso.TorsoTracker`.
 
 Each behaviour test fails without its capability (checked when they were written, by turning the
 capability off: noted in each docstring)."""

@@ -97,7 +97,7 @@ def seq_dir(tmp_path_factory) -> Path:
 def offline(seq_dir: Path) -> dict:
     """``fivesix eval seq_dir``'s calls, and the tracker's output for every fused set."""
     from fivesix_tracking.evaluation import detect_bag, score, track_sequence
-    from fivesix_tracking.tracker.profiles import build_tracker, make_config
+    from fivesix_tracking.tracker import build_tracker, make_config
 
     data = detect_bag(seq_dir)
     out = track_sequence(data, "seed")

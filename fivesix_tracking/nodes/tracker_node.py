@@ -432,8 +432,7 @@ class TrackerNode(FivesixNode):
     def __init__(self, *, context: Context | None = None, cli_args: list[str] | None = None,
                  **kwargs: Any) -> None:
         super().__init__(NODE_NAME, context=context, cli_args=cli_args, **kwargs)
-        from ..tracker import FILTERS, build_tracker
-        from ..tracker.profiles import needs_body
+        from ..tracker import FILTERS, build_tracker, needs_body
 
         self.p = p = self.declare_params(PARAMS)
         values = vars(self.declare_params(tracker_params(p.profile)))

@@ -97,6 +97,7 @@ class DirectionLimits:
 
     @staticmethod
     def from_degrees(el: tuple[float, float], az: tuple[float, float], pole: float = 12.0) -> "DirectionLimits":
+        """The limits given in degrees (elevation, azimuth ranges and the pole's cap)."""
         return DirectionLimits(*np.radians([el[0], el[1], az[0], az[1], pole]).tolist())
 
     def contains(self, d: np.ndarray) -> np.ndarray:

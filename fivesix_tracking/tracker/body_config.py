@@ -56,6 +56,7 @@ class BodyConfig:
 
     @property
     def shoulder_width(self) -> float:
+        """Distance between the shoulder joints (m)."""
         return float(np.linalg.norm(self.left_shoulder - self.right_shoulder))
 
     @staticmethod
@@ -67,6 +68,7 @@ class BodyConfig:
         return BodyConfig(**{n: j[JOINT_INDEX[n]].copy() for n in BODY_JOINTS}, subject=subject, error_m=error_m)
 
     def to_dict(self) -> dict:
+        """The config as plain data (subject, joints as lists, error_m, start_t): ``body.yaml``'s layout."""
         return {"subject": self.subject,
                 "joints": {n: [float(x) for x in getattr(self, n)] for n in BODY_JOINTS},
                 "error_m": self.error_m, "start_t": self.start_t}

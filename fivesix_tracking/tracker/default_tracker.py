@@ -1,12 +1,12 @@
 """The ``default`` tracker (issue 6): the thesis's arm model without the thesis's limits.
 
-Same interface as :class:`.tracker.ArmTracker` (``step(cloud, stamp) -> TrackResult``,
+Same interface as :class:`.partitioned_tracker.ArmTracker` (``step(cloud, stamp) -> TrackResult``,
 ``reset()``, ``.frame``), and the same model underneath: cylinders on a kinematic tree whose arm
 bones are directions of fixed length, scored by the cloud points inside (thesis 3.3). What is
 different, one item per limit the thesis names:
 
 * No body config and no start pose (thesis 3.3.4, 5.2): the torso (chest, neck, head,
-  shoulders, yaw, lean) comes from :class:`.body_estimation.TorsoTracker` every frame, so the
+  shoulders, yaw, lean) comes from :class:`.torso.TorsoTracker` every frame, so the
   shoulders move with the person (the walk-in of action 6) and the arm frames turn with the
   torso. The trunk (a box measured from the cloud in the first frames) and the head claim their
   points before any arm counts (an upper arm must not "explain" the gown's front or the neck).
@@ -14,7 +14,7 @@ different, one item per limit the thesis names:
   one bone length from the parent joint (:func:`.arm_search.shell_pick`), and while an arm is
   not held (the start, or after it was lost) a global search over all directions within the
   limits (every ``global_step_deg``).
-* Bone lengths from the torso state (:class:`.body_estimation.BoneLengthEstimator`: the median
+* Bone lengths from the torso state (:class:`.torso.BoneLengthEstimator`: the median
   of its estimates, within 15% of the height's ratios), limb radii from circles fitted to the
   limbs' cross-sections (the surface seen, so a thick or thin arm gets a cylinder that holds
   it); both frozen once measured.
@@ -38,73 +38,36 @@ The optional TrackResult fields: ``sigma`` (the spread of the good hypotheses, a
 ``min_joint_sigma``), ``predicted``/``predicted_sigma`` ``horizon_s`` ahead from
 :class:`.prediction.JointPredictor` (a Kalman filter per joint).
 
-Measured (README, "The default profile against the seed"): all 30 synthetic 5six sequences,
-accuracy@10cm 0.986 and mean error 32 mm with the TorsoTracker (``bench/default_vs_seed.py``),
-0.991 / 24 mm given the true torso and bones (``bench/torso_bench.py --true-torso``); about
-10 ms a frame on the idle 2-core machine, the torso estimate 2-3 ms of it.
+Its accuracy and speed are measured by ``bench/default_vs_seed.py`` and ``bench/torso_bench.py``
+(README, "The default profile against the seed").
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Callable, Protocol
+from typing import Any, Callable
 
 import numpy as np
 
 from ..joints import CHEST, HEAD, L_SHOULDER, N_JOINTS, NECK, R_SHOULDER
 from .arm_search import DirectionLimits, distinct_top, normalise_rows, perturb, place_bones, shell_pick, sphere_directions
 from .body_config import BodyConfig
+from .config import TrackerConfig
 from .exclusive_count import ExclusiveGrid, cross_section, fit_circle, outside_claims, segment_distance
-from .likelihood import _finite_points
 from .kinematics import ARM_JOINTS, SIDES, arm_frame, angles_of
+from .likelihood import _finite_points
 from .particle_filter import survival_diagnostic
+from .prediction import JointPredictor
+from .result import FILTERS, TrackResult
 from .shapes import BodyShapes, Box, Cylinder, arm_cylinders, head_cylinder, torso_box
-from .tracker import FILTERS, TrackResult
-
-if TYPE_CHECKING:
-    from .profiles import TrackerConfig
+from .torso_source import TorsoSource
 
 NOMINAL_DT = 0.2  # s: the thesis's 5 Hz; the motion noise is given per frame at this rate
-# bone lengths as shares of the standing height (body_estimation's anthropometry): the bounds
+# bone lengths as shares of the standing height (:mod:`.torso.state`'s anthropometry): the bounds
 # the measured lengths are held within
 UPPER_ARM_RATIO, FOREARM_RATIO = 0.172, 0.146
 UP = np.array([0.0, 0.0, 1.0])
-
-
-class TorsoSource(Protocol):
-    """What the tracker needs of a torso estimator (:class:`.body_estimation.TorsoTracker`)."""
-
-    def update(self, cloud: np.ndarray, stamp_ns: int, arm_points: np.ndarray | None = None) -> Any:
-        """The torso state of this cloud (with ``body_config()``), or None when there is none."""
-
-    def reset(self) -> None: ...
-
-
-@dataclass
-class FixedTorsoState:
-    """A torso state from a fixed body config (``body_prior``: the thesis's hand-measured torso)."""
-
-    body: BodyConfig
-    upper_arm: float | None = None
-    forearm: float | None = None
-    arm_radius: float | None = None
-
-    def body_config(self) -> BodyConfig:
-        return self.body
-
-
-class FixedTorso:
-    """A :class:`TorsoSource` that always answers the same body (the ``body_prior`` option)."""
-
-    def __init__(self, body: BodyConfig) -> None:
-        self.state = FixedTorsoState(body)
-
-    def update(self, cloud: np.ndarray, stamp_ns: int, arm_points: np.ndarray | None = None) -> FixedTorsoState:
-        return self.state
-
-    def reset(self) -> None:
-        pass
 
 
 def body_rotation(body: BodyConfig) -> np.ndarray:
@@ -192,32 +155,18 @@ class _Frame:
 class DefaultTracker:
     """The ``default`` profile's tracker (see the module docstring).
 
-    ``config`` is a :class:`.profiles.TrackerConfig` (profile ``default``); ``body`` is ignored
-    unless ``config.body_prior`` (then it is the fixed torso, as in the seed); ``torso`` a
-    :class:`TorsoSource` (default :class:`.body_estimation.TorsoTracker`); ``predictor`` a
-    factory for the :class:`.prediction.JointPredictor` (default: the module's; ``False``: no
-    prediction, the optional TrackResult fields stay None).
+    ``config`` is a :class:`.config.TrackerConfig` (profile ``default``); ``torso`` a
+    :class:`.torso_source.TorsoSource` (:class:`.torso.TorsoTracker`, or a
+    :class:`.torso_source.FixedTorso` for ``body_prior``); ``predictor`` a factory for the
+    :class:`.prediction.JointPredictor` (None: no prediction, the optional TrackResult fields
+    stay None). :func:`.profiles.build_tracker` assembles it.
     """
 
-    def __init__(self, config: "TrackerConfig", body: BodyConfig | None = None, torso: TorsoSource | None = None,
-                 predictor: Callable[[], Any] | None | bool = None) -> None:
+    def __init__(self, config: TrackerConfig, torso: TorsoSource,
+                 predictor: Callable[[], JointPredictor] | None = None) -> None:
         self.config = config
-        self.body_given = body
-        if torso is None:
-            if config.body_prior:
-                if body is None:
-                    raise ValueError("tracker config: body_prior is set but no body config was given")
-                torso = FixedTorso(body)
-            else:
-                from .body_estimation import TorsoTracker
-
-                torso = TorsoTracker()
         self.torso = torso
-        if predictor is None:
-            from .prediction import JointPredictor
-
-            predictor = JointPredictor
-        self._predictor_factory = predictor or None
+        self._predictor_factory = predictor
         c = config
         self.elbow_limits = DirectionLimits(*c.elbow_limits)
         self.wrist_limits = DirectionLimits(*c.wrist_limits)
@@ -744,4 +693,4 @@ def _clip_norm(v: np.ndarray, limit: float) -> np.ndarray:
     return v * (limit / n) if n > limit else v
 
 
-__all__ = ["DefaultTracker", "FixedTorso", "FixedTorsoState", "TorsoSource", "body_rotation", "tilted_torso_box"]
+__all__ = ["DefaultTracker", "body_rotation", "tilted_torso_box"]

@@ -66,6 +66,7 @@ class Capsule(SegmentShape):
         return self.distance(points) <= self.radius
 
     def grown(self, margin: float) -> "Capsule":
+        """The same capsule with ``margin`` (m) more radius."""
         return Capsule(self.name, self.a, self.b, self.radius + float(margin))
 
     def as_cylinder(self) -> tuple[np.ndarray, np.ndarray, float]:

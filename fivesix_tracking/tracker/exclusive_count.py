@@ -428,10 +428,12 @@ class ExclusiveGrid:
 
     @staticmethod
     def build(cloud: np.ndarray, cell: float = 0.1) -> "ExclusiveGrid":
+        """A grid of ``cloud`` (N, 3) in ``cell`` cubes, nothing claimed yet."""
         return ExclusiveGrid(PointGrid.build(cloud, cell))
 
     @property
     def points(self) -> np.ndarray:
+        """The grid's points (cell-sorted, finite), the order of :attr:`mask`."""
         return self.grid.points
 
     @property
@@ -487,4 +489,5 @@ class ExclusiveGrid:
                   self.mask)
 
     def clear(self) -> None:
+        """Unclaim every point."""
         self.mask[:] = 0

@@ -109,14 +109,17 @@ class JointLimits:
 
     @staticmethod
     def from_degrees(el: tuple[float, float], az: tuple[float, float]) -> "JointLimits":
+        """The limits given in degrees: ``el`` (min, max), ``az`` (min, max)."""
         return JointLimits(*np.radians([el[0], el[1], az[0], az[1]]).tolist())
 
     @property
     def low(self) -> np.ndarray:
+        """(el_min, az_min) (2,)."""
         return np.array([self.el_min, self.az_min])
 
     @property
     def high(self) -> np.ndarray:
+        """(el_max, az_max) (2,)."""
         return np.array([self.el_max, self.az_max])
 
     def contains(self, angles: np.ndarray, tol: float = 0.0) -> np.ndarray:
@@ -125,6 +128,7 @@ class JointLimits:
         return np.all((a >= self.low - tol) & (a <= self.high + tol), axis=-1)
 
     def clip(self, angles: np.ndarray) -> np.ndarray:
+        """Angles (..., 2) clipped into the limits."""
         return np.clip(np.asarray(angles, dtype=float), self.low, self.high)
 
 
@@ -153,6 +157,7 @@ class KinematicTree:
         return np.asarray(local, dtype=float) @ self.frames[side].T
 
     def to_local(self, side: str, world: np.ndarray) -> np.ndarray:
+        """Workcell vectors (..., 3) into ``side``'s arm frame."""
         return np.asarray(world, dtype=float) @ self.frames[side]
 
     def elbows(self, side: str, angles: np.ndarray) -> np.ndarray:
@@ -168,6 +173,7 @@ class KinematicTree:
         return angles_of(self.to_local(side, np.asarray(elbow, dtype=float) - self.body.shoulder(side)))
 
     def wrist_angles(self, side: str, elbow: np.ndarray, wrist: np.ndarray) -> np.ndarray:
+        """The wrist's (el, az) (..., 2) from elbow and wrist positions (..., 3)."""
         return angles_of(self.to_local(side, np.asarray(wrist, dtype=float) - np.asarray(elbow, dtype=float)))
 
     def pose(self, angles: dict[str, tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
@@ -205,6 +211,7 @@ class TorsoExclusion(Constraint):
         self.fractions = np.asarray(fractions, dtype=float)
 
     def feasible(self, parent: np.ndarray, child: np.ndarray) -> np.ndarray:
+        """Bool (M,): the bones ``parent`` -> ``child`` (M, 3) that do not cross the torso box."""
         child = np.ascontiguousarray(np.atleast_2d(np.asarray(child, dtype=np.float64)))
         parent = np.ascontiguousarray(np.broadcast_to(np.asarray(parent, dtype=np.float64), child.shape))
         b = self.box

@@ -298,9 +298,11 @@ class PointList:
 
     @staticmethod
     def build(cloud: np.ndarray) -> "PointList":
+        """The finite points of ``cloud`` (N, 3); ``ValueError`` for another shape."""
         return PointList(_finite_points(cloud)[0])
 
     def count(self, a: np.ndarray, b: np.ndarray, radius: float) -> np.ndarray:
+        """Inner-point counts (P,) of the cylinders ``a`` -> ``b`` of ``radius`` (every point visited)."""
         a, b = _bones(a, b)
         return _count_brute(self.points, a, b, float(radius))
 
@@ -315,9 +317,8 @@ def count_inner(cloud: np.ndarray, a: np.ndarray, b: np.ndarray, radius: float, 
 class InnerPointCount(ObservationModel):
     """Thesis 3.3.2.2: likelihood = number of cloud points inside the particle's cylinder
     (the filter normalises them to weights). ``grid`` bins the cloud once per frame into ``cell``
-    cubes so each cylinder only visits nearby points (measured: a seed tracker step, 4 x 50
-    cylinders on a 20k-point synthetic person cloud, takes ~3.3 ms with the 10 cm grid, of which
-    ~0.5 ms builds it, and ~27 ms brute force); ``grid=False`` visits every point."""
+    cubes so each cylinder only visits nearby points (its speed: README, ``bench/tracker_bench.py``);
+    ``grid=False`` visits every point."""
 
     def __init__(self, radius: float = 0.05, *, grid: bool = True, cell: float = 0.1) -> None:
         if not radius > 0:
@@ -329,8 +330,11 @@ class InnerPointCount(ObservationModel):
         self.cell = float(cell)
 
     def prepare(self, cloud: np.ndarray) -> PointGrid | PointList:
+        """The cloud's index for this frame's scores (a :class:`PointGrid`; a :class:`PointList`
+        without ``grid``)."""
         return PointGrid.build(cloud, self.cell) if self.grid else PointList.build(cloud)
 
     def score(self, frame: PointGrid | PointList, a: np.ndarray, b: np.ndarray) -> Score:
+        """The inner points of the cylinders ``a`` -> ``b`` as likelihoods (the counts themselves)."""
         inner = frame.count(a, b, self.radius)
         return Score(inner.astype(np.float64), inner)

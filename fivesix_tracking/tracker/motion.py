@@ -79,6 +79,7 @@ class GaussianNoise(MotionModel):
         self.boundary = boundary
 
     def propagate(self, particles: np.ndarray, limits: JointLimits, rng: np.random.Generator) -> np.ndarray:
+        """Particles (M, 2) plus Gaussian noise, brought back into ``limits`` (reflected or clamped)."""
         x = np.asarray(particles, dtype=float)
         x = x + rng.standard_normal(x.shape) * self.sigma
         if self.boundary == "clamp":

@@ -114,6 +114,7 @@ class ParticleFilter:
 
     @property
     def n(self) -> int:
+        """The number of particles."""
         return len(self.particles)
 
     def resample(self) -> None:
@@ -149,11 +150,14 @@ class ParticleFilter:
         return int(np.argmax(self.weights))
 
     def best(self) -> np.ndarray:
+        """A copy of the highest-weighted particle (2,)."""
         return self.particles[self.best_index].copy()
 
     def mean(self) -> np.ndarray:
+        """The weighted mean of the particles (2,)."""
         return self.weights @ self.particles
 
     @property
     def survival(self) -> float:
+        """The survival diagnostic D of the current weights (:func:`survival_diagnostic`)."""
         return survival_diagnostic(self.weights)

@@ -40,11 +40,7 @@ joint's filter at the measurement instead of yanking the velocity. For all joint
 going backwards (a restarted bag or clock) or a gap longer than ``max_gap_s`` resets the
 filter (the measurement then starts it again); a stamp that is not an integer resets it too;
 non-finite rows count as missing. Nothing raises. A repeated stamp (dt = 0) is a second
-measurement of the same instant.
-
-Cost: an update 75 us, a prediction 15 us on this 2-core machine while it was shared (the
-minimum over short batches, where ``a + a`` on a (9, 3) array took 1 us, about three times
-its idle time); ``test_update_is_fast`` keeps a loose bound.
+measurement of the same instant. Its cost is in the README.
 """
 
 from __future__ import annotations

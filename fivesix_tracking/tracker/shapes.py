@@ -36,10 +36,12 @@ class SegmentShape:
 
     @property
     def length(self) -> float:
+        """Distance from ``a`` to ``b`` (m)."""
         return float(np.linalg.norm(self.b - self.a))
 
     @property
     def centre(self) -> np.ndarray:
+        """Midpoint of ``a`` and ``b`` (3,)."""
         return 0.5 * (self.a + self.b)
 
     @property
@@ -77,6 +79,7 @@ class Box:
     half_extents: np.ndarray
 
     def contains(self, points: np.ndarray) -> np.ndarray:
+        """Bool (...,): points (..., 3) inside the box (faces included)."""
         local = (np.asarray(points, dtype=float) - self.centre) @ self.axes.T
         return np.all(np.abs(local) <= self.half_extents, axis=-1)
 
@@ -90,6 +93,7 @@ class BodyShapes:
     head: Cylinder
 
     def all(self) -> tuple:
+        """The arm cylinders, the torso box and the head cylinder, in that order."""
         return (*self.cylinders, self.torso, self.head)
 
 

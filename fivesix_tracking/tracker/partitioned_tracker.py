@@ -15,26 +15,19 @@ The parts (kinematics, observation model, motion models, resampler, initialiser)
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from ..joints import CHEST, HEAD, N_JOINTS, NECK, TRACKED_JOINTS
 from .body_config import BodyConfig
+from .config import TrackerConfig
 from .kinematics import ARM_JOINTS, SIDES, Constraint, JointLimits, KinematicTree
 from .likelihood import ObservationModel
 from .motion import MotionModel
 from .particle_filter import ParticleFilter, Resampler
-from .shapes import BodyShapes, Cylinder, arm_cylinders, head_cylinder, torso_box
-
-if TYPE_CHECKING:
-    from .profiles import TrackerConfig
-
-ELBOW, WRIST = "elbow", "wrist"
-#: The four filters, in the order of ``joints.TRACKED_JOINTS`` (right elbow, right wrist,
-#: left elbow, left wrist): the order of TrackResult.survival, .inner_counts and .angles.
-FILTERS: tuple[tuple[str, str], ...] = ((SIDES[0], ELBOW), (SIDES[0], WRIST), (SIDES[1], ELBOW), (SIDES[1], WRIST))
-
+from .result import ELBOW, FILTERS, WRIST, TrackResult
+from .shapes import BodyShapes, arm_cylinders, head_cylinder, torso_box
 
 class StartPoseInit:
     """Particles uniform in a box of +-``spread`` rad around the start pose's angles (the same
@@ -47,9 +40,11 @@ class StartPoseInit:
         self.spread = float(spread)
 
     def nominal(self, side: str, joint: str) -> np.ndarray:
+        """The start pose's (el, az) of ``joint`` (the same for both sides)."""
         return self.centre[joint].copy()
 
     def sample(self, side: str, joint: str, n: int, rng: np.random.Generator) -> np.ndarray:
+        """``n`` particles (n, 2) uniform within +-spread of the start pose."""
         return self.centre[joint] + rng.uniform(-self.spread, self.spread, size=(n, 2))
 
 
@@ -68,44 +63,10 @@ class TrackerParts:
     constraint: Constraint = Constraint()
 
 
-@dataclass(frozen=True)
-class TrackResult:
-    """One frame's output.
-
-    ``joints`` (9, 3) in ``joints.JOINT_NAMES`` order, workcell frame, NaN where the joint is
-    missing; ``present`` (9,) bool (the fixed torso joints are always present); ``hypothesis``
-    (9, 3) the best particles' positions even for missing joints; ``cylinders`` the four arm
-    cylinders (``shapes.ARM_BONES`` order, each flagged present with its child joint);
-    ``shapes`` with the torso box and head cylinder too; ``survival`` (4,) the survival
-    diagnostic D of each filter, ``inner_counts`` (4,) the inner points of each best particle
-    and ``angles`` (4, 2) its (elevation, azimuth), in ``FILTERS`` order; ``frame`` counts from 0.
-
-    Trackers that estimate more fill the optional fields (the seed leaves them None):
-    ``sigma`` (9,) each joint's position uncertainty (m, one standard deviation; 0 for fixed
-    joints), ``predicted`` (9, 3) the joints ``horizon_s`` seconds after ``stamp`` from the
-    tracker's motion estimate (NaN where missing), ``predicted_sigma`` (9,) its uncertainty.
-    """
-
-    stamp: Any
-    frame: int
-    joints: np.ndarray
-    present: np.ndarray
-    hypothesis: np.ndarray
-    cylinders: tuple[Cylinder, ...]
-    shapes: BodyShapes
-    survival: np.ndarray
-    inner_counts: np.ndarray
-    angles: np.ndarray
-    sigma: np.ndarray | None = None
-    predicted: np.ndarray | None = None
-    predicted_sigma: np.ndarray | None = None
-    horizon_s: float = 0.0
-
-
 class ArmTracker:
     """Composes the parts. ``step(cloud, stamp)`` once per fused cloud, in time order."""
 
-    def __init__(self, body: BodyConfig, config: "TrackerConfig", parts: TrackerParts) -> None:
+    def __init__(self, body: BodyConfig, config: TrackerConfig, parts: TrackerParts) -> None:
         self.body = body
         self.config = config
         self.parts = parts

@@ -1,0 +1,53 @@
+"""What every tracker returns per frame (:class:`TrackResult`) and the names of its four
+filters (:data:`FILTERS`, the order of its per-filter arrays). Imports only the shapes and the
+kinematics' side names, so every tracker and every consumer can import it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .kinematics import SIDES
+from .shapes import BodyShapes, Cylinder
+
+ELBOW, WRIST = "elbow", "wrist"
+#: The four filters, in the order of ``joints.TRACKED_JOINTS`` (right elbow, right wrist,
+#: left elbow, left wrist): the order of TrackResult.survival, .inner_counts and .angles.
+FILTERS: tuple[tuple[str, str], ...] = ((SIDES[0], ELBOW), (SIDES[0], WRIST), (SIDES[1], ELBOW), (SIDES[1], WRIST))
+
+
+@dataclass(frozen=True)
+class TrackResult:
+    """One frame's output.
+
+    ``joints`` (9, 3) in ``joints.JOINT_NAMES`` order, workcell frame, NaN where the joint is
+    missing; ``present`` (9,) bool (the fixed torso joints are always present); ``hypothesis``
+    (9, 3) the best particles' positions even for missing joints; ``cylinders`` the four arm
+    cylinders (``shapes.ARM_BONES`` order, each flagged present with its child joint);
+    ``shapes`` with the torso box and head cylinder too; ``survival`` (4,) the survival
+    diagnostic D of each filter, ``inner_counts`` (4,) the inner points of each best particle
+    and ``angles`` (4, 2) its (elevation, azimuth), in ``FILTERS`` order; ``frame`` counts from 0.
+
+    Trackers that estimate more fill the optional fields (the seed leaves them None):
+    ``sigma`` (9,) each joint's position uncertainty (m, one standard deviation; 0 for fixed
+    joints), ``predicted`` (9, 3) the joints ``horizon_s`` seconds after ``stamp`` from the
+    tracker's motion estimate (NaN where missing), ``predicted_sigma`` (9,) its uncertainty.
+    """
+
+    stamp: Any
+    frame: int
+    joints: np.ndarray
+    present: np.ndarray
+    hypothesis: np.ndarray
+    cylinders: tuple[Cylinder, ...]
+    shapes: BodyShapes
+    survival: np.ndarray
+    inner_counts: np.ndarray
+    angles: np.ndarray
+    sigma: np.ndarray | None = None
+    predicted: np.ndarray | None = None
+    predicted_sigma: np.ndarray | None = None
+    horizon_s: float = 0.0
+
