@@ -13,8 +13,8 @@ import math
 import numpy as np
 import pytest
 
-from fivesix_tracking.joints import (CHEST, HEAD, L_ELBOW, L_SHOULDER, L_WRIST, N_JOINTS, NECK, R_ELBOW, R_SHOULDER,
-                                     R_WRIST, TRACKED_JOINTS)
+from fivesix_tracking.joints import (CHEST, HEAD, JOINT_NAMES, L_ELBOW, L_SHOULDER, L_WRIST, N_JOINTS, NECK, R_ELBOW,
+                                     R_SHOULDER, R_WRIST, TRACKED_JOINTS)
 from fivesix_tracking.tracker import BodyConfig, build_tracker, make_config
 from fivesix_tracking.tracker.default_tracker import DefaultTracker
 
@@ -350,3 +350,58 @@ def test_5_and_30_hz():
             [(wave(t), ()) for t in ts]
         err = errors(run(default(), frames, fps=fps), frames)
         assert np.percentile(err[int(fps):], 95) < 0.08, (fps, err.max())
+
+
+class _ShakyTorso:
+    """A torso source answering the true torso with a given fit confidence and jump."""
+
+    def __init__(self, confidence: float = 1.0, residual: float = 0.0) -> None:
+        self.body = BodyConfig.from_joints(pose())
+        self.confidence, self.residual = confidence, residual
+
+    def update(self, cloud, stamp_ns, arm_points=None):
+        from types import SimpleNamespace
+
+        return SimpleNamespace(body_config=lambda: self.body, confidence=self.confidence, residual=self.residual,
+                               yaw_residual=0.0, upper_arm=UA, forearm=FA, arm_radius=R_UA, bones_frozen=True)
+
+    def reset(self) -> None:
+        pass
+
+
+def test_unsure_torso_widens_the_envelope():
+    """Issue 11: a torso that does not fit (confidence below ``unsure_confidence``) or jumped off
+    its track makes every joint unsure: said in the result (``unsure``, ``reasons``, the status
+    fields) and its sigma at least ``unsure_sigma``, so the envelope (current and predicted) is
+    wider than the same frames' with a sure torso. Nothing is reported missing for it."""
+    from fivesix_tracking.tracker.envelope import envelopes, mean_radius
+    from fivesix_tracking.tracker.prediction import JointPredictor
+    from fivesix_tracking.tracker.result import AssessedResult, unsure_status
+
+    frames = [(pose(), ())] * 6
+    cfg = make_config("default")
+    sure = run(DefaultTracker(cfg, _ShakyTorso(1.0), JointPredictor), frames)
+    shaky = run(DefaultTracker(cfg, _ShakyTorso(0.2), JointPredictor), frames)
+    jumpy = run(DefaultTracker(cfg, _ShakyTorso(1.0, residual=0.3), JointPredictor), frames)
+    s, u, jmp = sure[-1], shaky[-1], jumpy[-1]
+    assert isinstance(s, AssessedResult)
+    assert not s.unsure.any() and s.reasons == () and unsure_status(s)["unsure_joints"] == []
+    assert u.unsure.all() and "torso_fit" in u.reasons and "torso_jump" in jmp.reasons and jmp.unsure.all()
+    st = unsure_status(u)
+    assert set(st["unsure_joints"]) == set(JOINT_NAMES) and st["torso_confidence"] == pytest.approx(0.2)
+    assert np.array_equal(u.present, s.present) and u.present[list(TRACKED_JOINTS)].all()
+    assert np.all(u.sigma >= cfg.unsure_sigma) and np.all(s.sigma[list(TRACKED_JOINTS)] < cfg.unsure_sigma)
+    for latency in (0.0, 0.1):
+        es, eu = envelopes(s, latency), envelopes(u, latency)
+        assert mean_radius(eu.current) > mean_radius(es.current) + 2.0 * cfg.unsure_sigma
+        assert mean_radius(eu.predicted) >= mean_radius(es.predicted)
+    # the first frames after a (re-)acquisition are unsure too, whatever the torso
+    assert any("right_arm_acquired" in r.reasons for r in sure[:2])
+
+
+def test_seed_results_say_nothing_about_sureness():
+    """The seed's TrackResult is the plain one: no ``unsure`` field, no status fields."""
+    from fivesix_tracking.tracker.result import AssessedResult, unsure_status
+
+    r = build_tracker(BodyConfig.from_joints(pose()), "seed").step(person_cloud(np.random.default_rng(0), pose()), 0)
+    assert not isinstance(r, AssessedResult) and unsure_status(r) == {}

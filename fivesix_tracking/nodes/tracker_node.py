@@ -32,9 +32,12 @@ orientation); it is never dropped (the array always has nine poses) nor frozen a
      "missing_joints": ["left_wrist"], "present": {"chest": true, ...},
      "latency_ms": .., "processing_ms": .., "points": N, "profile": "seed",
      "prediction_margin_m": .., "envelope_radius_m": .., "envelope_radius_predicted_m": ..,
-     "envelope_fallback": true, "envelope_horizon_s": 0.3}
+     "envelope_fallback": true, "envelope_horizon_s": 0.3,
+     "unsure_joints": ["right_elbow", ..], "torso_confidence": 0.8, "unsure_reasons": ["torso_jump"]}
 
-(the envelope keys: below).
+(the envelope keys: below; the last three only from a tracker that says how sure it is, the
+``default``: :func:`~fivesix_tracking.tracker.result.unsure_status`; an unsure joint's envelope
+is already widened by the tracker's sigma).
 
 (``JointState`` was not used: its positions are joint angles, not points; a ``MarkerArray`` alone
 cannot say "missing" except by a DELETE, which is an instruction to a viewer, not data.)
@@ -148,6 +151,7 @@ from visualization_msgs.msg import MarkerArray
 from ..joints import JOINT_INDEX, JOINT_NAMES, N_JOINTS, TRACKED_JOINTS
 from ..tracker.envelope import (ARMS, MISSING, Capsule, EnvelopeConfig, envelopes, inflate_cylinder, mean_radius,
                                 prediction_margin)
+from ..tracker.result import unsure_status
 from ..tracker.shapes import ARM_BONES
 from . import msgs
 from .qos import RELIABLE_QOS
@@ -569,6 +573,7 @@ class TrackerNode(FivesixNode):
             "envelope_radius_m": round(mean_radius(current), 4),
             "envelope_radius_predicted_m": round(mean_radius(predicted), 4),
             "envelope_fallback": bool(env.fallback), "envelope_horizon_s": round(float(env.horizon_s), 4),
+            **unsure_status(r),
         }
         self.pub_status.publish(msgs.json_string(self.last))
         self.last_result = r

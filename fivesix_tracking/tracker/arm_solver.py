@@ -38,6 +38,7 @@ class ArmState:
     u_vel: np.ndarray = field(default_factory=lambda: np.zeros(3))  # rad/s, tangent vectors
     f_vel: np.ndarray = field(default_factory=lambda: np.zeros(3))
     lost: int = 10 ** 6  # frames since the arm was last held (elbow present)
+    held: int = 0  # frames the arm has been held in a row
     score: float = 0.0  # last frame's elbow + wrist inner points
     survival: tuple[float, float] = (float("nan"), float("nan"))
     sigma: tuple[float, float] = (0.05, 0.05)
@@ -267,6 +268,7 @@ class ArmSolver:
             arm.f_vel = np.zeros(3)
         arm.u, arm.f = u, f
         arm.lost = 0 if present_e else arm.lost + 1
+        arm.held = arm.held + 1 if present_e else 0
         arm.score = float(res["n_u"] + res["n_f"]) if present_e else 0.0
 
     def _forearm_scores(self, fr: ArmFrame, S: np.ndarray, E: np.ndarray, W: np.ndarray, other: dict | None) -> np.ndarray:

@@ -108,6 +108,16 @@ class TrackerConfig:
     horizon_s: float = 0.3  # TrackResult.predicted: this far ahead (s)
     torso_sigma: float = 0.03  # position sigma reported for the torso joints (m)
     min_joint_sigma: float = 0.02  # and at least this for the arm joints (m)
+    # unsure (issue 11): the torso when its fit's confidence is below this, or its chest jumped
+    # more than ``unsure_jump`` (m) or its yaw more than ``unsure_turn_deg`` from the track's
+    # prediction (then every joint); an arm's joints in its first frame held again after a loss,
+    # or with fewer than ``unsure_points`` times the minimum inner points; an unsure joint's
+    # sigma is at least ``unsure_sigma`` (m), which widens its envelope
+    unsure_confidence: float = 0.5
+    unsure_jump: float = 0.12
+    unsure_turn_deg: float = 30.0
+    unsure_points: float = 1.5
+    unsure_sigma: float = 0.10
 
     def __post_init__(self) -> None:
         self._validate()
@@ -205,6 +215,11 @@ class TrackerConfig:
         number("horizon_s", 0.0, 10.0)
         number("torso_sigma", 0.0)
         number("min_joint_sigma", 0.0)
+        number("unsure_confidence", 0.0, 1.0)
+        number("unsure_jump", 0.0, strict_lo=True)
+        number("unsure_turn_deg", 0.0, 180.0, strict_lo=True)
+        number("unsure_points", 0.0)
+        number("unsure_sigma", 0.0, 1.0)
 
     @property
     def elbow(self) -> JointLimits:
@@ -265,10 +280,17 @@ DEFAULT_VALUES: dict[str, Any] = {
     "upper_arm": 0.29,
     "forearm": 0.265,
     "min_inner_points": 20,
-    # elbows may go behind the back (action 2; the torso box keeps them out of the body), wrists
-    # anywhere the flexion limit allows
-    "elbow_limits": _limits(JointLimits.from_degrees((-90.0, 80.0), (-180.0, 60.0))),
+    # The human range of motion, not the thesis's limits (issue 11). Standard tables (American
+    # Academy of Orthopaedic Surgeons, *Joint Motion: Method of Measuring and Recording*, 1965;
+    # Norkin & White, *Measurement of Joint Motion*, 5th ed. 2016): shoulder flexion 0-180 deg,
+    # abduction 0-180 deg, extension 0-60 deg, horizontal adduction up to ~135 deg from 90 deg of
+    # abduction; elbow flexion 0-150 deg. So the upper arm may point anywhere from straight down
+    # to straight up (elevation -90..90), from behind the back (the torso box keeps it out of
+    # the body; action 2) round to 60 deg across the chest; the forearm anywhere the elbow's
+    # flexion (``max_flexion_deg``) allows.
+    "elbow_limits": _limits(JointLimits.from_degrees((-90.0, 90.0), (-180.0, 60.0))),
     "wrist_limits": _limits(JointLimits.from_degrees((-90.0, 90.0), (-180.0, 180.0))),
+    "max_flexion_deg": 150.0,
 }
 
 

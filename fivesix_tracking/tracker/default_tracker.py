@@ -49,6 +49,7 @@ Its accuracy and speed are measured by ``bench/default_vs_seed.py`` and ``bench/
 
 from __future__ import annotations
 
+import math
 from typing import Any, Callable
 
 import numpy as np
@@ -62,7 +63,7 @@ from .exclusive_count import ExclusiveGrid, outside_claims
 from .kinematics import ARM_JOINTS, SIDES, angles_of, arm_frame
 from .likelihood import _finite_points
 from .prediction import JointPredictor
-from .result import FILTERS, TrackResult
+from .result import FILTERS, AssessedResult, TrackResult
 from .shapes import BodyShapes, Box, Cylinder, arm_cylinders, head_cylinder
 from .torso_source import TorsoSource
 from .trunk import body_rotation, tilted_torso_box
@@ -207,11 +208,49 @@ class DefaultTracker:
         if self.predictor is not None:
             self.predictor.update(stamp_ns, joints, present, sigma)
             pred, pred_sigma = self.predictor.predict(c.horizon_s)
-        result = TrackResult(stamp, self.frame, joints, present, hyp, shapes.cylinders, shapes, survival, inner,
-                             angles, sigma=np.where(present, sigma, np.nan), predicted=pred,
-                             predicted_sigma=pred_sigma, horizon_s=float(c.horizon_s) if pred is not None else 0.0)
+        unsure, conf, reasons = self._assess(res, state, present)
+        # an unsure joint is never published as a confident one: its sigma (and so its envelope,
+        # current and predicted) is at least unsure_sigma
+        sigma = np.where(unsure, np.maximum(sigma, c.unsure_sigma), sigma)
+        if pred_sigma is not None:
+            pred_sigma = np.where(unsure & np.isfinite(pred_sigma), np.maximum(pred_sigma, c.unsure_sigma), pred_sigma)
+        result = AssessedResult(stamp, self.frame, joints, present, hyp, shapes.cylinders, shapes, survival, inner,
+                                angles, sigma=np.where(present, sigma, np.nan), predicted=pred,
+                                predicted_sigma=pred_sigma, horizon_s=float(c.horizon_s) if pred is not None else 0.0,
+                                unsure=unsure, torso_confidence=conf, reasons=reasons)
         self.frame += 1
         return result
+
+    def _assess(self, res: dict[str, dict], state: Any, present: np.ndarray
+                ) -> tuple[np.ndarray, float, tuple[str, ...]]:
+        """Which present joints to be unsure of, the torso's confidence, and why (the config's
+        ``unsure_*`` keys): every joint when the torso fit is poor or jumped off its track; an
+        arm's joints in its first frame held (a (re-)acquisition) or with few inner points."""
+        c = self.config
+        conf = float(getattr(state, "confidence", 1.0))
+        reasons = []
+        if conf < c.unsure_confidence:
+            reasons.append("torso_fit")
+        if float(getattr(state, "residual", 0.0)) > c.unsure_jump:
+            reasons.append("torso_jump")
+        if float(getattr(state, "yaw_residual", 0.0)) > math.radians(c.unsure_turn_deg):
+            reasons.append("torso_turn")
+        unsure = np.zeros(N_JOINTS, dtype=bool)
+        if reasons:
+            unsure[:] = True
+        for side in SIDES:
+            _, e, w = ARM_JOINTS[side]
+            r, arm = res[side], self.arms[side]
+            if arm.held == 1:
+                reasons.append(f"{side}_arm_acquired")
+                unsure[[e, w]] = True
+            if r["n_u"] < c.unsure_points * c.min_inner_points:
+                reasons.append(f"{side}_elbow_few_points")
+                unsure[[e, w]] = True
+            elif r["n_f"] < c.unsure_points * c.min_wrist_points:
+                reasons.append(f"{side}_wrist_few_points")
+                unsure[w] = True
+        return unsure & present, conf, tuple(reasons)
 
     def _claimed_points(self, fr: ArmFrame, segs: list[np.ndarray]) -> np.ndarray:
         """The cloud points inside the arms' cylinders (for the torso estimator to leave out)."""

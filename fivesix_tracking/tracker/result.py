@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from ..joints import JOINT_NAMES
 from .kinematics import SIDES
 from .shapes import BodyShapes, Cylinder
 
@@ -50,4 +51,31 @@ class TrackResult:
     predicted: np.ndarray | None = None
     predicted_sigma: np.ndarray | None = None
     horizon_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class AssessedResult(TrackResult):
+    """A :class:`TrackResult` that also says how sure the tracker is (the ``default``; issue 11).
+
+    ``unsure`` (9,) bool: joints the tracker reports but does not trust (their ``sigma`` is
+    widened, so the envelope around them is too: an unsure joint is never published as a
+    confident one); ``torso_confidence`` 0..1 the torso fit's; ``reasons`` why, e.g.
+    ``("torso_jump", "right_arm_reacquired")``.
+    """
+
+    unsure: np.ndarray | None = None
+    torso_confidence: float | None = None
+    reasons: tuple[str, ...] = ()
+
+
+def unsure_status(result: TrackResult) -> dict:
+    """The status fields of a result's confidence (``/fivesix/status``): ``unsure_joints`` (joint
+    names), ``torso_confidence`` and ``unsure_reasons``; empty for a tracker that does not say."""
+    unsure = getattr(result, "unsure", None)
+    if unsure is None:
+        return {}
+    conf = getattr(result, "torso_confidence", None)
+    return {"unsure_joints": [n for n, u in zip(JOINT_NAMES, unsure) if u],
+            "torso_confidence": None if conf is None else round(float(conf), 3),
+            "unsure_reasons": list(getattr(result, "reasons", ()))}
 

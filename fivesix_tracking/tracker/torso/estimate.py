@@ -23,6 +23,13 @@ class EstimatorSettings:
     grid_cell: float = 0.05  # the XY occupancy grid that finds the person
     max_points: int = 6000  # the person's points used (an even subsample of more)
     head_radius: float = 0.15  # horizontal radius of the head column around its centre
+    head_column_radius: float = 0.20  # the head top is searched this far around the prior's head
+    # ... and no higher than this above the head top the prior's height makes (None: no cap)
+    head_cap: float | None = 0.10
+    trunk_column: bool = True  # without a prior: the head top in the column over the trunk
+    trunk_anchor: bool = True  # with a prior: the head column over the trunk the prior's chest band holds
+    trunk_column_radius: float = 0.25  # ... of this radius (else: the highest point)
+    head_depth: float = 0.14  # the head's centre: from its points this far below the top
     shoulder_band: tuple[float, float] = (0.05, 0.05)  # the shoulder slice: below / above the shoulders
     strip_half: float = 0.07  # half-width of the shoulder strip (about the shoulder girdle's radius)
     strip_reach: float = 0.32  # its half-length along the shoulder line
@@ -53,6 +60,13 @@ class EstimatorSettings:
     # 0.6-1 s, not the filter's, which an arm's swing can kick) along the facing line (within
     # 45 degrees), the person faces the way they walk
     walking_speed: float = 0.6
+    # the shoulders' height measured (issue 11: the ratios of the height do not fit everybody):
+    # the top of each shoulder (the 97th percentile height of the points over it, a side whose
+    # arm is raised past the head left out), less ``shoulder_top_pad``: the glenohumeral joint's
+    # centre lies about one upper-arm radius below the shoulder's top (the humeral head, ~2.4 cm
+    # radius, under the acromion and the deltoid)
+    measure_shoulders: bool = True
+    shoulder_top_pad: float = 0.05
 
 
 DEFAULT_SETTINGS = EstimatorSettings()
@@ -134,12 +148,12 @@ def _finite_rows(p):
 
 
 @nb.njit(cache=True)
-def _head_column(P, cx, cy, use_col, r2_col, r2_head):
-    """The head in the person's points ``P`` (N, 3): the 6th highest z in the column (within
-    ``sqrt(r2_col)`` of (cx, cy) when ``use_col``; all points otherwise, or when the column
-    holds fewer than 20), the mean XY of the points up to 6 cm below it, then the mean XY of the
-    head's points (within ``sqrt(r2_head)`` of that, 2-22 cm below the top). Returns (top,
-    head xy (2,), head point count, min z, max z)."""
+def _head_column(P, cx, cy, use_col, r2_col, r2_head, z_cap, depth):
+    """The head in the person's points ``P`` (N, 3): the 6th highest z up to ``z_cap`` in the
+    column (within ``sqrt(r2_col)`` of (cx, cy) when ``use_col``; all points otherwise, or when
+    the column holds fewer than 20), the mean XY of the points up to 6 cm below it, then the mean
+    XY of the head's points (within ``sqrt(r2_head)`` of that, 2 cm to ``depth`` below the top). Returns
+    (top, head xy (2,), head point count, min z, max z)."""
     n = P.shape[0]
     best = np.full(6, -1e9)  # the six highest z, descending
     z_lo, z_hi = 1e9, -1e9
@@ -158,8 +172,10 @@ def _head_column(P, cx, cy, use_col, r2_col, r2_head):
                 dy = P[i, 1] - cy
                 if dx * dx + dy * dy >= r2_col:
                     continue
-            cnt += 1
             z = P[i, 2]
+            if z > z_cap:
+                continue
+            cnt += 1
             if z > best[5]:
                 k = 5
                 while k > 0 and best[k - 1] < z:
@@ -188,7 +204,7 @@ def _head_column(P, cx, cy, use_col, r2_col, r2_head):
     sx, sy, nh = 0.0, 0.0, 0
     for i in range(n):
         z = P[i, 2]
-        if z > top - 0.22 and z < top - 0.02:
+        if z > top - depth and z < top - 0.02:
             dx = P[i, 0] - hxy[0]
             dy = P[i, 1] - hxy[1]
             if dx * dx + dy * dy < r2_head:
@@ -276,12 +292,42 @@ def estimate_torso(cloud: np.ndarray, prior: TorsoState | None = None, arm_point
     diag = {} if diag is None else diag
 
     # --- the head: the top of the column it is in ------------------------------------------------
-    if prior is not None:
-        top, hxy, n_head, z_lo, z_hi = _head_column(P, float(prior.head[0]), float(prior.head[1]), True,
-                                                    (st.head_radius + 0.15) ** 2, st.head_radius ** 2)
-    else:
-        top, hxy, n_head, z_lo, z_hi = _head_column(P, 0.0, 0.0, False, 0.0, st.head_radius ** 2)
+    # Not the highest point: hands go above the head (issue 11). With a prior, the column around
+    # the prior's head, and nothing far above the head top its height allows; without one, the
+    # column over the trunk (the median XY of the person's middle, which raised or spread arms
+    # do not move much).
     lean0 = prior.lean if prior is not None else 0.0
+    c_trunk = None
+    if prior is not None and st.trunk_anchor:
+        # the trunk where the prior's chest band is: the median of its points near the prior's
+        # chest (arms raised leave that band to the trunk; arms down add both sides' upper arms)
+        zb = float(0.5 * (prior.right_shoulder[2] + prior.left_shoulder[2]))
+        f_p0 = _axes(prior.yaw, 0.0)[0][:2]
+        cp = prior.chest[:2] + (zb - st.chest_band[1] - float(prior.chest[2])) * math.tan(lean0) * f_p0
+        sl0 = _slice(P, arm, zb - st.chest_band[0], zb - st.chest_band[1], float(cp[0]), float(cp[1]),
+                     st.max_slice_radius ** 2, True)
+        if len(sl0) >= 30:
+            c_trunk = np.median(xy[sl0], axis=0)
+    if prior is not None:
+        z_cap = math.inf
+        if st.head_cap is not None and np.isfinite(prior.height):
+            Hp = float(prior.height)
+            z_cap = HIP_FRACTION * Hp + (1.0 - HIP_FRACTION) * Hp * math.cos(lean0) + st.head_cap
+        hc = prior.head[:2] if c_trunk is None else c_trunk + (prior.head[:2] - prior.chest[:2])
+        top, hxy, n_head, z_lo, z_hi = _head_column(P, float(hc[0]), float(hc[1]), True,
+                                                    st.head_column_radius ** 2, st.head_radius ** 2, z_cap,
+                                                    st.head_depth)
+    elif st.trunk_column:
+        zs = P[:, 2]
+        z_top = float(zs.max())
+        mid = (zs > 0.35 * z_top) & (zs < 0.75 * z_top)
+        cxy = np.median(P[mid, :2], axis=0) if mid.sum() >= 30 else np.median(P[:, :2], axis=0)
+        top, hxy, n_head, z_lo, z_hi = _head_column(P, float(cxy[0]), float(cxy[1]), True,
+                                                    st.trunk_column_radius ** 2, st.head_radius ** 2, math.inf,
+                                                    st.head_depth)
+    else:
+        top, hxy, n_head, z_lo, z_hi = _head_column(P, 0.0, 0.0, False, 0.0, st.head_radius ** 2, math.inf,
+                                                    st.head_depth)
     frozen = prior is not None and prior.dims_frozen and np.isfinite(prior.height)
     H = float(prior.height) if frozen else top / (HIP_FRACTION + (1.0 - HIP_FRACTION) * math.cos(lean0))
     if not (MIN_HEIGHT <= H <= MAX_HEIGHT) or z_hi - z_lo < 0.6:
@@ -291,6 +337,9 @@ def estimate_torso(cloud: np.ndarray, prior: TorsoState | None = None, arm_point
     dz = top - (hip_z + (1.0 - HIP_FRACTION) * H * math.cos(lean0)) if frozen else 0.0
     dz = float(np.clip(dz, -0.08, 0.08))
     sh_up = (NECK_FRACTION - HIP_FRACTION) * H - SHOULDER_BELOW_NECK  # shoulders above the hip pivot
+    drop0 = float(prior.shoulder_drop) if prior is not None and st.measure_shoulders else math.nan
+    if math.isfinite(drop0):
+        sh_up = (1.0 - HIP_FRACTION) * H - drop0  # the measured shoulders (below the head top)
     head_up = (HEAD_FRACTION - HIP_FRACTION) * H
     sh_z = hip_z + sh_up * math.cos(lean0) + dz
     diag.update(top=top, head_xy=hxy.copy(), n_head=n_head)
@@ -404,12 +453,57 @@ def estimate_torso(cloud: np.ndarray, prior: TorsoState | None = None, arm_point
         hw, hd = (prior.half_width, prior.half_depth) if prior is not None else (float("nan"), float("nan"))
     if frozen:
         hw, hd = prior.half_width, prior.half_depth
-    kw = {}
+
+    # --- shoulder height: the shoulders' top surface less the flesh above the joint --------------
+    drop = drop0
+    if st.measure_shoulders and not (frozen and math.isfinite(drop0)):
+        c_sh = cxy + (sh_up - (CHEST_FRACTION - HIP_FRACTION) * H) * math.sin(lean) * f0
+        top_now = hip_z + (1.0 - HIP_FRACTION) * H * math.cos(lean) + dz
+        sh_top = _shoulder_top(P, c_sh, yaw, hip_z + sh_up * math.cos(lean) + dz, top_now, 0.5 * sw, st)
+        diag["shoulder_top"] = sh_top
+        if sh_top is not None:
+            d = (top_now - (sh_top - st.shoulder_top_pad)) / max(math.cos(lean), 0.5)
+            # a person's shoulder joints lie 0.12-0.24 H below the head top (Winter: acromion 0.818 H)
+            if 0.12 * H <= d <= 0.24 * H:
+                drop = d
+                diag["shoulder_drop"] = d
+    kw = {"shoulder_drop": drop}
     if prior is not None:
         for key in ("upper_arm", "forearm", "arm_radius", "bones_frozen"):
             kw[key] = getattr(prior, key)
     return TorsoState.from_pose(chest, yaw, lean, H, sw, confidence=float(np.clip(conf, 0.0, 1.0)),
                                 half_width=float(hw), half_depth=float(hd), dims_frozen=frozen, **kw)
+
+
+def _shoulder_top(P: np.ndarray, c_sh: np.ndarray, yaw: float, sh_z: float, top: float, half_sw: float,
+                  st: EstimatorSettings) -> float | None:
+    """The height (m) of the shoulders' top surface: per side, the 97th percentile height of the
+    points over the shoulder (within 9 cm of the shoulder line, 6 cm inside to 3 cm outside the
+    shoulder joint ``half_sw`` from the centre ``c_sh`` (2,)), between 15 cm below ``sh_z`` and
+    10 cm below the head ``top``. A side with points at the head's height is an arm raised there:
+    left out. Both sides' mean, or the lower one where they differ by more than 4 cm (an arm
+    lifted from the shoulder only raises it). None without 15 points on either side."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    d = P[:, :2] - c_sh
+    fw = d[:, 0] * c + d[:, 1] * s
+    lt = -d[:, 0] * s + d[:, 1] * c
+    z = P[:, 2]
+    lo, hi = max(half_sw - 0.06, 0.09), half_sw + 0.03
+    near = np.abs(fw) < 0.09
+    tops = []
+    for sign in (1.0, -1.0):
+        col = near & (sign * lt > lo) & (sign * lt < hi)
+        if np.count_nonzero(col & (z > top - 0.10) & (z < top + 0.4)) >= 5:
+            continue  # an arm raised along the head
+        zc = z[col & (z > sh_z - 0.15) & (z < top - 0.10)]
+        if len(zc) < 15:
+            continue
+        tops.append(_quantile(zc, 0.97))
+    if not tops:
+        return None
+    if len(tops) == 2 and abs(tops[0] - tops[1]) > 0.04:
+        return min(tops)
+    return float(np.mean(tops))
 
 
 def _depth_exceeds_width(pts: np.ndarray, yaw: float, factor: float = 1.0) -> bool:

@@ -64,7 +64,9 @@ class TorsoState:
     ``shoulder_width`` between the shoulder joints; ``half_width``/``half_depth`` the chest slice's
     semi-axes (across / front to back, the torso's size for a shape model); ``dims_frozen``
     (height and shoulder width no longer change) and ``bones_frozen`` (bones and radius no longer
-    change); ``velocity`` (3,) of the chest (m/s, 0 from a single frame); ``stamp_ns``."""
+    change); ``velocity`` (3,) of the chest (m/s, 0 from a single frame); ``stamp_ns``;
+    ``residual``/``yaw_residual`` how far this frame's estimate was from the track's prediction
+    (0 without a track; a torso that jumps is one to be unsure of)."""
 
     chest: np.ndarray
     neck: np.ndarray
@@ -85,6 +87,9 @@ class TorsoState:
     bones_frozen: bool = False
     velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
     stamp_ns: int | None = None
+    shoulder_drop: float = float("nan")  # the shoulder joints below the head top (m, along the axis); nan: the ratios
+    residual: float = 0.0  # this frame's chest estimate off the filter's prediction (m, horizontal)
+    yaw_residual: float = 0.0  # ... and its yaw (rad)
 
     # -- construction ------------------------------------------------------------------------
     @staticmethod
@@ -97,7 +102,8 @@ class TorsoState:
         _, l, u = _axes(yaw, lean)
         H = float(height)
         dn = (NECK_FRACTION - CHEST_FRACTION) * H
-        sh = c + (dn - SHOULDER_BELOW_NECK) * u
+        drop = float(kw.get("shoulder_drop", math.nan))
+        sh = c + ((1.0 - CHEST_FRACTION) * H - drop if math.isfinite(drop) else dn - SHOULDER_BELOW_NECK) * u
         half = 0.5 * float(shoulder_width)
         kw.setdefault("upper_arm", UPPER_ARM_FRACTION * H)
         kw.setdefault("forearm", FOREARM_FRACTION * H)
@@ -110,7 +116,7 @@ class TorsoState:
         """The same body at another pose (the joints rebuilt by :meth:`from_pose`)."""
         fields_ = {k: getattr(self, k) for k in ("upper_arm", "forearm", "arm_radius", "confidence", "half_width",
                                                  "half_depth", "dims_frozen", "bones_frozen", "velocity",
-                                                 "stamp_ns")}
+                                                 "stamp_ns", "shoulder_drop")}
         fields_.update(kw)
         h = fields_.pop("height", self.height)
         sw = fields_.pop("shoulder_width", self.shoulder_width)

@@ -72,6 +72,7 @@ class TorsoTracker:
         self._w = 0.0
         self._lean = 0.0
         self._yaw_outliers = 0
+        self._residual = (0.0, 0.0)
         self._trail: deque = deque()  # (stamp, filtered chest xy) of the last walk_window_s
         self._counts: deque = deque(maxlen=30)
         self._last_ns: int | None = None
@@ -127,8 +128,8 @@ class TorsoTracker:
         typical = float(np.median(self._counts))
         weight = float(np.clip(n_pts / max(0.7 * typical, 1.0), 0.25, 1.0))
         self._filter(est, stamp_ns, first=prior is None, weight=weight, turned=bool(diag.get("prior_overruled")))
-        self._collect_dims(est, stamp_ns, diag.get("shoulder_end"))
-        state = self._compose(est, stamp_ns)
+        self._collect_dims(est, stamp_ns, diag.get("shoulder_end"), diag.get("shoulder_drop"))
+        state = replace(self._compose(est, stamp_ns), residual=self._residual[0], yaw_residual=self._residual[1])
         if self._first_ns is None:
             self._first_ns = stamp_ns
         settling = (stamp_ns - self._first_ns) * 1e-9 < self.bones_after_s
@@ -177,6 +178,7 @@ class TorsoTracker:
         track had turned away from the data): the yaw starts again from the measurement.
         (Waiting for a second overruling frame, against one frame's corrupt section, was
         measured worse: 0.919 -> 0.900 without camera 1, 0.9866 -> 0.9871 with all four.)"""
+        self._residual = (0.0, 0.0)
         if turned and not first and self._last_ns is not None:
             self._yaw, self._w, self._yaw_outliers = est.yaw, 0.0, 0
         if first or self._last_ns is None:
@@ -188,6 +190,7 @@ class TorsoTracker:
         a, b = alpha_beta_gains(dt, self.accel, self.position_noise / conf)
         pred = self._xy + self._v * dt
         r = est.chest[:2] - pred
+        self._residual = (float(np.linalg.norm(r)), 0.0)
         self._xy = pred + a * r
         self._v = self._v + (b / dt) * r
         n = np.linalg.norm(self._v)
@@ -196,6 +199,7 @@ class TorsoTracker:
         a, b = alpha_beta_gains(dt, self.yaw_accel, self.yaw_noise / conf)
         pred_y = self._yaw + self._w * dt
         ry = wrap_angle(est.yaw - pred_y)
+        self._residual = (self._residual[0], abs(float(ry)))
         if abs(ry) > self.max_yaw_jump:
             # nobody turns that fast: an outlier (the section seen edge-on, an arm across it)
             self._yaw_outliers += 1
@@ -208,7 +212,8 @@ class TorsoTracker:
         self._lean += self._gains(dt, self.tau_lean) * conf * (est.lean - self._lean)
         self._z += self._gains(dt, self.tau_height) * (float(est.chest[2]) - self._z)
 
-    def _collect_dims(self, est: TorsoState, stamp_ns: int, shoulder_end: float | None) -> None:
+    def _collect_dims(self, est: TorsoState, stamp_ns: int, shoulder_end: float | None,
+                      shoulder_drop: float | None = None) -> None:
         """Keep the frame's height and (measured) shoulders' reach; freeze their medians once the
         last ``freeze_s`` held at least 5 of each with a small spread (MAD) and the arm radius
         (which the width depends on) is measured, or ``max_freeze_s`` after the first frame
@@ -216,7 +221,8 @@ class TorsoTracker:
         if self._frozen is not None:
             return
         end = float(shoulder_end) if shoulder_end is not None else float("nan")
-        self._dims.append((stamp_ns, est.height, end, est.half_width, est.half_depth, est.confidence))
+        drop = float(shoulder_drop) if shoulder_drop is not None else float("nan")
+        self._dims.append((stamp_ns, est.height, end, est.half_width, est.half_depth, est.confidence, drop))
         if self._first_ns is None:
             self._first_ns = stamp_ns
         while self._dims and (stamp_ns - self._dims[0][0]) * 1e-9 > self.window_s:
@@ -245,9 +251,9 @@ class TorsoTracker:
         return ARM_RADIUS_PRIOR
 
     def _median_dims(self) -> dict:
-        arr = np.array([d[1:5] for d in self._dims], dtype=float)
-        med = np.full(4, np.nan)
-        for k in range(4):
+        arr = np.array([d[1:5] + d[6:7] for d in self._dims], dtype=float)
+        med = np.full(5, np.nan)
+        for k in range(5):
             col = arr[:, k][np.isfinite(arr[:, k])]
             if len(col):
                 med[k] = float(np.median(col))
@@ -256,7 +262,7 @@ class TorsoTracker:
         elif np.isfinite(med[0]):
             med[1] = SHOULDER_WIDTH_FRACTION * med[0]
         return {"height": float(med[0]), "shoulder_width": float(med[1]), "half_width": float(med[2]),
-                "half_depth": float(med[3])}
+                "half_depth": float(med[3]), "shoulder_drop": float(med[4])}
 
     def _with_dims(self, s: TorsoState) -> TorsoState:
         """``s`` with the dimensions as they stand (frozen or the running medians)."""
@@ -264,7 +270,8 @@ class TorsoTracker:
         if d is None:
             return s
         return s.moved(height=d["height"], shoulder_width=d["shoulder_width"], half_width=d["half_width"],
-                       half_depth=d["half_depth"], dims_frozen=self._frozen is not None)
+                       half_depth=d["half_depth"], dims_frozen=self._frozen is not None,
+                       shoulder_drop=d["shoulder_drop"])
 
     def _compose(self, est: TorsoState, stamp_ns: int) -> TorsoState:
         s = est.moved(chest=np.array([self._xy[0], self._xy[1], self._z]), yaw=self._yaw, lean=self._lean,
