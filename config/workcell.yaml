@@ -250,6 +250,11 @@ tracker:
     # horizon_s: 0.3                    # TrackResult.predicted this far ahead (s)
     # torso_sigma: 0.03                 # sigma reported for the torso joints (m)
     # min_joint_sigma: 0.02             # and at least this for the arm joints (m)
+    # unsure_confidence: 0.5            # the default: unsure of every joint below this torso fit
+    # unsure_jump: 0.12                 # ... or its chest this far off the track's prediction (m)
+    # unsure_turn_deg: 30.0             # ... or its yaw this far (deg)
+    # unsure_points: 1.5                # an arm unsure with fewer than this x the minimum inner points
+    # unsure_sigma: 0.1                 # an unsure joint's sigma at least this (m): a wider envelope
     # The protective envelope (issue 6; tracker/envelope.py): capsules around the tracked arm bones,
     # radius r_bone + envelope_body_margin + envelope_k_sigma x sigma + max_speed x latency, published
     # on /fivesix/arm_cylinders and (predicted) /fivesix/arm_cylinders_predicted.
