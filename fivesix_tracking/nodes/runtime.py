@@ -25,6 +25,7 @@ their own threads in :meth:`FivesixNode.stop`.
 from __future__ import annotations
 
 import ctypes
+import difflib
 import os
 import signal
 import sys
@@ -104,8 +105,8 @@ def _writable_dir(path: str | os.PathLike) -> bool:
 def configure_process() -> dict[str, str]:
     """Prepare this process for rclpy and large messages; returns what was applied.
 
-    * glibc ``mallopt``: mmap threshold 16 MB, trim threshold 128 MB (ROS_NOTES: p99 latency of
-      30 Hz clouds 23 -> 10.6 ms), unless the ``MALLOC_*_`` variables already set them;
+    * glibc ``mallopt``: mmap threshold 16 MB, trim threshold 128 MB (it cuts the p99 latency of
+      30 Hz clouds: measured in shared/ROS_NOTES.md), unless the ``MALLOC_*_`` variables already set them;
     * ``ROS_LOG_DIR``: a temporary folder when unset or unwritable (else ``rclpy.init`` fails);
     * ``FASTRTPS_DEFAULT_PROFILES_FILE``: the shipped 64 MB shared-memory profile, when neither
       it nor ``FASTDDS_DEFAULT_PROFILES_FILE`` is set.
@@ -169,6 +170,7 @@ class Param:
 
     @property
     def param_type(self) -> Parameter.Type:
+        """The ROS parameter type: ``type`` when given, else that of ``default``."""
         if self.type is not None:
             return self.type
         return Parameter.Type.from_parameter_value(self.default)
@@ -219,6 +221,42 @@ def declare_params(node: Node, params: Iterable[Param]) -> SimpleNamespace:
             )
         values[p.name] = value
     return SimpleNamespace(**values)
+
+
+#: Parameters rclpy declares itself or that the ``/**`` block gives every node.
+BUILTIN_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})
+SHARED_PARAMETERS = frozenset({"workcell_frame", "cameras"})
+#: Prefixes of parameters the ``/**`` block holds for other nodes (``segmenter.*``), and ROS's own.
+SHARED_PREFIXES = ("segmenter.", "qos_overrides.")
+CAMERA_KEYS = frozenset({"base_name", "translation", "rotation", "near", "segmentation"})
+
+
+def reject_unknown_parameters(node: Any, own_prefixes: Iterable[str] = ()) -> None:
+    """Fail on a parameter override the node does not know (a typo in the params file would
+    otherwise be ignored silently and the default used).
+
+    Allowed besides the declared parameters: rclpy's own, the camera table and
+    ``workcell_frame`` (every node gets the ``/**`` block), and parameters under
+    :data:`SHARED_PREFIXES` unless they are under one of ``own_prefixes`` (then they must be
+    declared).
+
+    Raises:
+        ParameterError: naming the first unknown key, with close matches.
+    """
+    overrides = getattr(node, "_parameter_overrides", {}) or {}
+    declared = set(getattr(node, "_parameters", {}))
+    own = tuple(own_prefixes)
+    cameras = {k.split(".", 1)[0] for k in overrides if "." in k and k.split(".", 1)[1] in CAMERA_KEYS}
+    for key in sorted(overrides):
+        if key in declared or key in BUILTIN_PARAMETERS or key in SHARED_PARAMETERS:
+            continue
+        if key.split(".", 1)[0] in cameras and "." in key:
+            continue
+        if any(key.startswith(p) for p in SHARED_PREFIXES) and not any(key.startswith(p) for p in own):
+            continue
+        close = difflib.get_close_matches(key, sorted(declared), n=2, cutoff=0.85)
+        hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+        raise ParameterError(f"parameter '{key}' is not a parameter of {node.get_name()}{hint}")
 
 
 # ------------------------------------------------------------------------------ node base

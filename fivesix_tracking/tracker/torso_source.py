@@ -14,7 +14,7 @@ from .body_config import BodyConfig
 
 
 class TorsoSource(Protocol):
-    """What the tracker needs of a torso estimator (:class:`.body_estimation.TorsoTracker`)."""
+    """What the tracker needs of a torso estimator (:class:`.torso.TorsoTracker`)."""
 
     def update(self, cloud: np.ndarray, stamp_ns: int, arm_points: np.ndarray | None = None) -> Any:
         """The torso state of this cloud (with ``body_config()``), or None when there is none."""
