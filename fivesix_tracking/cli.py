@@ -240,7 +240,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     """``fivesix eval``: score the tracker (or ``--stage detection``) on bags or the 5six dataset and print
     the table or JSON; returns the exit code (2 on a bad argument)."""
     from .evaluation import score, track_sequence
-    from .tracker.profiles import TrackerConfigError
+    from .tracker.config import TrackerConfigError
 
     from .synth.dataset import DATASETS, DatasetError
     from .synth.rig import RigError, load_rig
@@ -271,7 +271,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     if args.noise is not None:
         overrides["sigma_el"] = overrides["sigma_az"] = args.noise
     try:
-        from .tracker.profiles import make_config
+        from .tracker.config import make_config
 
         make_config(args.profile, **overrides)  # a bad value fails before any rendering
         datas = _eval_datas(args, progress_label=not args.json)

@@ -32,9 +32,12 @@ orientation); it is never dropped (the array always has nine poses) nor frozen a
      "missing_joints": ["left_wrist"], "present": {"chest": true, ...},
      "latency_ms": .., "processing_ms": .., "points": N, "profile": "seed",
      "prediction_margin_m": .., "envelope_radius_m": .., "envelope_radius_predicted_m": ..,
-     "envelope_fallback": true, "envelope_horizon_s": 0.3}
+     "envelope_fallback": true, "envelope_horizon_s": 0.3,
+     "unsure_joints": ["right_elbow", ..], "torso_confidence": 0.8, "unsure_reasons": ["torso_jump"]}
 
-(the envelope keys: below).
+(the envelope keys: below; the last three only from a tracker that says how sure it is, the
+``default``: :func:`~fivesix_tracking.tracker.result.unsure_status`; an unsure joint's envelope
+is already widened by the tracker's sigma).
 
 (``JointState`` was not used: its positions are joint angles, not points; a ``MarkerArray`` alone
 cannot say "missing" except by a DELETE, which is an instruction to a viewer, not data.)
@@ -150,6 +153,7 @@ from visualization_msgs.msg import MarkerArray
 from ..collision_scene import CollisionScene, Shape, collision_shapes
 from ..joints import JOINT_NAMES, N_JOINTS, TRACKED_JOINTS
 from ..tracker.envelope import MISSING, EnvelopeConfig, envelopes, mean_radius, prediction_margin
+from ..tracker.result import unsure_status
 from . import msgs
 from .markers import RGBA_PREDICTED, result_markers
 from .qos import RELIABLE_QOS
@@ -311,8 +315,7 @@ class TrackerNode(FivesixNode):
     def __init__(self, *, context: Context | None = None, cli_args: list[str] | None = None,
                  **kwargs: Any) -> None:
         super().__init__(NODE_NAME, context=context, cli_args=cli_args, **kwargs)
-        from ..tracker import FILTERS, build_tracker
-        from ..tracker.profiles import needs_body
+        from ..tracker import FILTERS, build_tracker, needs_body
 
         self.p = p = self.declare_params(PARAMS)
         values = vars(self.declare_params(tracker_params(p.profile)))
@@ -458,6 +461,7 @@ class TrackerNode(FivesixNode):
             "envelope_radius_m": round(mean_radius(current), 4),
             "envelope_radius_predicted_m": round(mean_radius(predicted), 4),
             "envelope_fallback": bool(env.fallback), "envelope_horizon_s": round(float(env.horizon_s), 4),
+            **unsure_status(r),
         }
         self.pub_status.publish(msgs.json_string(self.last))
         self.last_result = r
