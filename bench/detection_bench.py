@@ -20,7 +20,8 @@ import numpy as np
 from fivesix_tracking.detection.segmenter import PersonSegmenter
 from fivesix_tracking.fusion import CloudFusion, FusionConfig
 from fivesix_tracking.synth.dataset import sequence
-from fivesix_tracking.synth.workcell import Workcell, perturbed_extrinsics
+from fivesix_tracking.synth.rig import perturbed_extrinsics
+from fivesix_tracking.synth.workcell import Workcell
 
 
 def main() -> None:

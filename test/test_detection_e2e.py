@@ -11,7 +11,8 @@ from fivesix_tracking.detection_scoring import mask_scores, score_frame, true_su
 from fivesix_tracking.fusion import CloudFusion
 from fivesix_tracking.synth import labels as L
 from fivesix_tracking.synth.dataset import sequence
-from fivesix_tracking.synth.workcell import Workcell, perturbed_extrinsics
+from fivesix_tracking.synth.rig import perturbed_extrinsics
+from fivesix_tracking.synth.workcell import Workcell
 
 
 def _run(subject, action, indices, mode):

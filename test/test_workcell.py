@@ -12,7 +12,8 @@ from fivesix_tracking.joints import JOINT_NAMES
 from fivesix_tracking.synth import labels as L
 from fivesix_tracking.synth.dataset import DatasetError, dataset, sequence
 from fivesix_tracking.synth.output import GT_COLUMNS, read_groundtruth, write_sequence
-from fivesix_tracking.synth.workcell import Workcell, perturbed_extrinsics
+from fivesix_tracking.synth.rig import perturbed_extrinsics
+from fivesix_tracking.synth.workcell import Workcell
 from fivesix_tracking.transforms import invert
 
 

@@ -21,7 +21,8 @@ import yaml
 from ..bag.writer import SynthBagWriter
 from ..config import camera_entry, write_workcell_yaml
 from ..joints import JOINT_NAMES, xyz_columns
-from .workcell import Workcell, WorkcellFrame, perturbed_extrinsics
+from .rig import perturbed_extrinsics
+from .workcell import Workcell, WorkcellFrame
 
 GT_COLUMNS = ["t"] + xyz_columns() + [f"{n}_observed" for n in JOINT_NAMES]
 

@@ -22,7 +22,7 @@ import numpy as np
 import yaml
 
 from ..camera import Intrinsics
-from ..transforms import from_translation_quat, invert, look_at
+from ..transforms import axis_angle, from_translation_quat, invert, look_at
 from .calib import CalibError, KinectCalib, load
 
 
@@ -140,7 +140,6 @@ def rig_params_text(rig: list[SimCamera], rig_file: str, base_text: str, seed: i
     ``rig_file`` so ``fivesix launch --synthetic`` renders the same rig. Raises RigError when
     ``base_text`` lacks the sections it replaces."""
     from ..config import camera_entry
-    from .workcell import perturbed_extrinsics
 
     lines = base_text.splitlines()
     try:
@@ -193,9 +192,26 @@ def write_rig_params(rig_file: str | Path, base_params: str | Path | None = None
     return out
 
 
+
+def perturbed_extrinsics(rig: list[SimCamera], seed: int, trans_sd_m: float = 0.005 / np.sqrt(3),
+                         rot_deg: float = 0.3) -> dict[str, np.ndarray]:
+    """The calibration a workcell would have: truth perturbed by ~5 mm and ~0.3 deg."""
+    r = np.random.default_rng([seed, 7919])
+    out = {}
+    for cam in rig:
+        T = cam.T_world_cam.copy()
+        axis = r.normal(size=3)
+        ang = np.deg2rad(rot_deg) * r.uniform(0.7, 1.3)
+        T[:3, :3] = axis_angle(axis, ang) @ T[:3, :3]
+        T[:3, 3] = T[:3, 3] + r.normal(0.0, trans_sd_m, 3)
+        out[cam.name] = T
+    return out
+
+
 if __name__ == "__main__":
     import sys
 
     for arg in sys.argv[1:]:
         if not arg.endswith(".workcell.yaml"):
             print(write_rig_params(arg))
+

@@ -18,14 +18,14 @@ from ..camera import Intrinsics
 from ..frames import CameraFrame
 from ..joints import (CHEST, HEAD, L_ELBOW, L_SHOULDER, L_WRIST, N_JOINTS, NECK, R_ELBOW, R_SHOULDER,
                       R_WRIST)
-from ..transforms import axis_angle, homogeneous, invert
+from ..transforms import homogeneous, invert
 from . import labels as L
 from .body import Clothing, person_primitives
 from .materials import palette
 from .mesh_body import MeshBody
 from .primitives import PackedScene, pack, to_camera
 from .raycast import Hits, raycast, raycast_into
-from .rig import SimCamera, default_rig
+from .rig import SimCamera, default_rig, perturbed_extrinsics
 from .scene import initial_tools, robot_primitives, static_primitives, step_tools, tool_primitives
 from .noise import make_key
 from .sensor import DepthModel, Lighting, measure_depth, register_colour, shade, unit_rays
@@ -247,16 +247,3 @@ def observed_flags(cams: list[CameraFrame], min_pixels: int = OBSERVED_MIN_PIXEL
     return obs
 
 
-def perturbed_extrinsics(rig: list[SimCamera], seed: int, trans_sd_m: float = 0.005 / np.sqrt(3),
-                         rot_deg: float = 0.3) -> dict[str, np.ndarray]:
-    """The calibration a workcell would have: truth perturbed by ~5 mm and ~0.3 deg."""
-    r = np.random.default_rng([seed, 7919])
-    out = {}
-    for cam in rig:
-        T = cam.T_world_cam.copy()
-        axis = r.normal(size=3)
-        ang = np.deg2rad(rot_deg) * r.uniform(0.7, 1.3)
-        T[:3, :3] = axis_angle(axis, ang) @ T[:3, :3]
-        T[:3, 3] = T[:3, 3] + r.normal(0.0, trans_sd_m, 3)
-        out[cam.name] = T
-    return out
