@@ -62,6 +62,8 @@ def cmd_synth(args: argparse.Namespace) -> int:
     except (DatasetError, RigError, ValueError, FileNotFoundError) as e:
         print(f"fivesix synth: {e}", file=sys.stderr)
         return 2
+    for seq in seqs:  # --realism (synth.realism)
+        seq.realism = args.realism
     out = Path(args.out)
     summaries = []
     for seq in seqs:
@@ -184,8 +186,9 @@ def _eval_datas(args, progress_label=True):
     if args.bags:
         return [detect_bag(b, cams) for b in args.bags]
     seqs = dataset(fps=args.fps, subjects=args.subjects, actions=args.actions)
-    if args.frames:
-        for s in seqs:
+    for s in seqs:
+        s.realism = getattr(args, "realism", None)  # --realism (synth.realism)
+        if args.frames:
             s.n_frames = min(s.n_frames, args.frames)
     cache = FusedCache(args.cache) if args.cache else None
     out = []
@@ -294,6 +297,7 @@ def _print_eval(r: dict) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     from .synth.dataset import ACTIONS
+    from .synth.realism import DEFAULT_REALISM, LEVELS
     from .synth.subjects import SUBJECTS
 
     p = argparse.ArgumentParser(prog="fivesix", description="fivesix_tracking: multi-Kinect arm tracking.")
@@ -314,6 +318,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-points", action="store_true", help="leave out sd/points (7 MB a camera frame)")
     s.add_argument("--points", action="store_true", help="with --dataset: include sd/points")
     s.add_argument("--json", action="store_true")
+    s.add_argument("--realism", choices=sorted(LEVELS),
+                   help=f"Kinect v2 effects rendered (synth.realism; default {DEFAULT_REALISM})")
     s.add_argument("--out", required=True)
     s.set_defaults(func=cmd_synth)
 
@@ -336,6 +342,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--horizon", type=float, default=0.3, metavar="S",
                    help="containment: horizon of the predicted envelope when the tracker has none of its own (s)")
     e.add_argument("--json", action="store_true")
+    e.add_argument("--realism", choices=sorted(LEVELS),
+                   help=f"with --dataset: Kinect v2 effects rendered (synth.realism; default {DEFAULT_REALISM})")
     e.add_argument("--plot", help="write PNG figures with this path prefix")
     e.set_defaults(func=cmd_eval)
 

@@ -261,8 +261,11 @@ class FusedCache:
         return h.hexdigest()[:12]
 
     def key(self, seq, cameras, detection, singles: bool = False) -> str:
+        from .synth.realism import realism_level
+
         h = hashlib.sha1(repr((seq.name, seq.seed, seq.fps, seq.n_frames, sorted(cameras or []),
-                               sorted((detection or {}).items()), singles, self.code_hash())).encode())
+                               sorted((detection or {}).items()), singles, self.code_hash(),
+                               realism_level(getattr(seq, "realism", None)))).encode())
         return f"{seq.name}-{h.hexdigest()[:16]}"
 
     def load(self, key: str) -> SequenceData | None:
@@ -452,6 +455,7 @@ def detection_scores(args, text: bool = False):
             rows += detection_scores_bag(b, cams)
     else:
         for seq in dataset(fps=args.fps, subjects=args.subjects, actions=args.actions):
+            seq.realism = getattr(args, "realism", None)
             if args.frames:
                 seq.n_frames = min(seq.n_frames, args.frames)
             rows += detection_scores_sequence(seq, cameras=cams)

@@ -23,6 +23,8 @@ _BASE: list[tuple[str, tuple[float, float, float], float]] = [
     ("skin", (0.45, 0.58, 0.80), 0.55),
     ("hair", (0.05, 0.06, 0.08), 0.025),
     ("trousers", (0.18, 0.16, 0.14), 0.20),
+    ("scrubs", (0.50, 0.52, 0.22), 0.55),  # a nurse's teal scrubs (clutter.py)
+    ("trolley", (0.70, 0.70, 0.68), 0.80),  # brushed steel
 ]
 NAMES = [n for n, _, _ in _BASE]
 INDEX = {n: i for i, n in enumerate(NAMES)}
@@ -30,6 +32,21 @@ FIRST_CLOTHES = len(_BASE)  # street-clothes materials are appended per sequence
 
 BASE_COLOUR = np.array([c for _, c, _ in _BASE], dtype=np.float64)
 BASE_ALBEDO = np.array([a for _, _, a in _BASE], dtype=np.float64)
+
+
+# Blinn-Phong highlights of the realism levels' lamp shading (sensor.shade_lamp): strength
+# (0-1 of full white) and exponent. Latex gloves and steel shine; cloth, skin and walls are matte.
+SPECULAR = {"glove": (0.30, 25.0), "tool": (0.45, 40.0), "trolley": (0.40, 30.0), "robot": (0.20, 20.0),
+            "skin": (0.06, 10.0)}
+
+
+def specular(n_materials: int) -> np.ndarray:
+    """(n_materials, 2) strength and exponent per material index (street clothes: matte)."""
+    out = np.zeros((n_materials, 2))
+    out[:, 1] = 1.0
+    for name, (ks, e) in SPECULAR.items():
+        out[INDEX[name]] = (ks, e)
+    return out
 
 
 def palette(street_colours: np.ndarray | None = None):

@@ -21,14 +21,19 @@ from ..joints import (CHEST, HEAD, L_ELBOW, L_SHOULDER, L_WRIST, N_JOINTS, NECK,
 from ..transforms import axis_angle, homogeneous, invert
 from . import labels as L
 from .body import Clothing, person_primitives
-from .materials import palette
+from .clutter import OTHER_PERSON, drape_primitives, make_nurse, nurse_primitives, trolley_primitives
+from .materials import palette, specular
 from .primitives import PackedScene, pack, to_camera
 from .raycast import Hits, raycast, raycast_into
 from .rig import SimCamera, default_rig
 from .scene import initial_tools, robot_primitives, static_primitives, step_tools, tool_primitives
 from .noise import make_key
-from .sensor import DepthModel, Lighting, measure_depth, register_colour, shade, unit_rays
-from .timing import EPOCH_NS, CameraClock, TimingModel, frame_times, make_clocks
+from .realism import Realism, realism_level
+from .sensor import (LAMP_F, LAMP_SIZE, MULTIPATH_REACH, DepthModel, Lighting, corner_r4, interference_amplitude_mm,
+                     lamp_camera, measure_depth, measure_depth_realistic, mjpeg, multipath_bias_mm, register_colour,
+                     shade, shade_lamp, unit_rays)
+from .timing import (EPOCH_NS, CameraClock, TimingModel, frame_times, frame_times_realistic, in_spell, make_clocks,
+                     make_timelines, spells)
 
 COLOUR_SCALE = 1.0 / 3.0  # the colour camera is rendered at 640x360 (of 1920x1080)
 OBSERVED_MIN_PIXELS = 40
@@ -73,6 +78,21 @@ class _View:
     lighting: Lighting
     residual_bias_mm: float
     clock: CameraClock
+    effects: "_CameraEffects | None" = None
+
+
+@dataclass
+class _CameraEffects:
+    """Per-camera constants of the realism effects (drawn from generators of their own)."""
+
+    wiggle_phase: float
+    corner_mm: float
+    registration: tuple[float, float]  # colour lookup shift (px, colour grid)
+    interference: np.ndarray  # (n, 2) spells
+    beat_hz: float
+    beat_phase: float
+    r4: np.ndarray  # sensor.corner_r4 of the depth grid
+    static_multipath: np.ndarray | None  # multipath map (mm) of the static scene alone
 
 
 @dataclass
@@ -87,6 +107,8 @@ class Sequence:
     seed: int = 0
     name: str = "sequence"
     meta: dict = field(default_factory=dict)
+    #: synth.realism level name (None: realism.DEFAULT_REALISM)
+    realism: str | None = None
 
 
 class Workcell:
@@ -94,8 +116,10 @@ class Workcell:
 
     def __init__(self, seq: Sequence, rig: list[SimCamera] | None = None, *,
                  depth_model: DepthModel = DepthModel(), timing: TimingModel = TimingModel(),
-                 bridge_applies_shift: bool = True):
+                 bridge_applies_shift: bool = True, realism: Realism | str | None = None):
         self.seq = seq
+        #: the Kinect v2 effects rendered (synth.realism): ``realism`` or the sequence's level
+        self.realism = realism_level(realism if realism is not None else seq.realism)
         self.rig = rig if rig is not None else default_rig()
         self.depth_model = depth_model
         self.timing = timing
@@ -107,12 +131,14 @@ class Workcell:
         else:
             self.clothing, street = Clothing.surgical(r), None
         self.colours, self.albedo = palette(street)
-        self.static = pack(static_primitives())
+        self._setup_clutter()
+        self.static = pack(static_primitives() + self._static_clutter)
         self.clocks = make_clocks(len(self.rig), r, timing)
         self.robot_phase = float(r.uniform(0, 2 * np.pi))
         self.tools0 = initial_tools(r)
         self._tools = [self.tools0]
         self._views = [self._make_view(c, clk, r) for c, clk in zip(self.rig, self.clocks)]
+        self._setup_effects()
         #: accumulated seconds per rendering stage (for bench/), the whole frames' seconds, and
         #: the frames they cover
         self.stage_s: dict[str, float] = defaultdict(float)
@@ -123,6 +149,93 @@ class Workcell:
         t1 = time.perf_counter()
         self.stage_s[stage] += t1 - t0
         return t1
+
+    # -- the realism effects (synth.realism; none at clean) ---------------------------------
+    def _setup_clutter(self) -> None:
+        R = self.realism
+        r = np.random.default_rng([self.seq.seed, 4283])
+        duration = self.seq.n_frames / self.seq.fps
+        self.nurse = make_nurse(r, duration, R.nurse_fraction)
+        self._static_clutter = (trolley_primitives(r) if R.trolley else []) + (drape_primitives(r) if R.drapes else [])
+
+    def _setup_effects(self) -> None:
+        R = self.realism
+        duration = self.seq.n_frames / self.seq.fps
+        self.timelines = make_timelines(len(self.rig), self.seq.seed, duration, R)
+        static_albedo = np.append(self.albedo[self.static.material], 0.0)
+        for k, view in enumerate(self._views):
+            r = np.random.default_rng([self.seq.seed, 4289, k])
+            ang = float(r.uniform(0, 2 * np.pi))
+            mag = float(r.uniform(*R.registration_px))
+            on = R.interference_mm > 0 or R.interference_holes > 0
+            mp = None
+            if R.multipath_mm > 0:
+                sd = view.static_depth
+                mp = multipath_bias_mm(sd.depth, sd.normal, static_albedo[sd.prim], view.rays, R.multipath_mm,
+                                       R.multipath_range_m)
+            view.effects = _CameraEffects(
+                wiggle_phase=float(r.uniform(0, 2 * np.pi)), corner_mm=float(r.uniform(*R.corner_mm)),
+                registration=(mag * np.cos(ang), mag * np.sin(ang)),
+                interference=spells(r, duration, R.interference_off_s if on else 0.0, R.interference_on_s),
+                beat_hz=float(r.uniform(*R.interference_beat_hz)), beat_phase=float(r.uniform(0, 2 * np.pi)),
+                r4=corner_r4(view.cam.intrinsics) if R.corner_mm[1] > 0 else None, static_multipath=mp)
+        self._specular = specular(len(self.colours))
+
+    def _measure_realistic(self, view: _View, cam_index: int, i: int, hd: Hits, albedo: np.ndarray, t: float,
+                           tools, labels: np.ndarray) -> np.ndarray:
+        """The depth image with the realism level's depth effects (sensor.measure_depth_realistic)."""
+        R, e, intr = self.realism, view.effects, view.cam.intrinsics
+        alb = albedo[hd.prim]
+        z_late = alb_late = None
+        if R.blur_window_s > 0:  # the end of the nine raw captures' window
+            dyn_l = self._dynamic(t + R.blur_window_s, tools)
+            hl = self._render(view.static_depth, dyn_l, view.T_cam_world, intr.K)
+            z_late, alb_late = hl.depth, self._per_prim(dyn_l)[1][hl.prim]
+        mp = None
+        if R.multipath_mm > 0:  # recomputed only around the people (tools and robot: the static map's)
+            dyn = (labels >= L.PERSON_MIN) & (labels <= L.PERSON_MAX) | (labels == OTHER_PERSON)
+            rows, cols = np.flatnonzero(dyn.any(axis=1)), np.flatnonzero(dyn.any(axis=0))
+            mp = e.static_multipath
+            if len(rows):
+                m = MULTIPATH_REACH + 4
+                H, W = hd.depth.shape
+                region = (max(rows[0] - m, 0), min(rows[-1] + 1 + m, H), max(cols[0] - m, 0), min(cols[-1] + 1 + m, W))
+                mp = multipath_bias_mm(hd.depth, hd.normal, alb, view.rays, R.multipath_mm, R.multipath_range_m,
+                                       region=region, base=e.static_multipath)
+        holes, interf = 0.0, 0.0
+        if in_spell(t, e.interference):
+            interf = interference_amplitude_mm(t, 1.0, e.beat_hz, e.beat_phase, R.interference_mm)
+            holes = R.interference_holes
+        return measure_depth_realistic(
+            hd.depth, hd.normal, alb, view.rays, make_key(self.seq.seed, i, cam_index, 0),
+            make_key(self.seq.seed, i, cam_index, 2), r4=e.r4, corner_mm=e.corner_mm, wiggle_mm=R.wiggle_mm,
+            wiggle_period_m=R.wiggle_period_m, wiggle_phase=e.wiggle_phase, interference_mm=interf,
+            band_phase=e.beat_phase, multipath_mm=mp, z_late=z_late, albedo_late=alb_late,
+            lateral_sd_px=R.lateral_sd_px, blur_reject=R.blur_reject, bilateral_gain=R.bilateral_gain,
+            bilateral_range_mm=R.bilateral_range_mm, holes=holes, residual_bias_mm=view.residual_bias_mm,
+            depth_shift_mm=view.cam.calib.depth_shift_mm, bridge_applies_shift=self.bridge_applies_shift,
+            model=self.depth_model)
+
+    def _colour_realistic(self, view: _View, cam_index: int, i: int, hc: Hits, dyn_c: PackedScene) -> np.ndarray:
+        """The colour camera's image with the realism level's colour effects (before registration)."""
+        R = self.realism
+        _, _, colours = self._per_prim(dyn_c)
+        key = make_key(self.seq.seed, i, cam_index, 1)
+        R_wc = invert(view.T_colour_world)
+        if R.shadows or R.highlights:
+            shadow_z = None
+            if R.shadows:
+                sc = to_camera(dyn_c, lamp_camera(R.lamp_world))
+                shadow_z = raycast(sc, LAMP_F, LAMP_F, 0.5 * LAMP_SIZE, 0.5 * LAMP_SIZE, LAMP_SIZE, LAMP_SIZE).depth
+            mats = np.concatenate([self.static.material, dyn_c.material])
+            spec = self._specular[mats] if R.highlights else np.zeros((len(mats), 2))
+            img = shade_lamp(hc.prim, hc.depth, hc.normal, colours, spec, view.colour_K, R_wc, view.lighting, key,
+                             R.lamp_world, shadow_z, R.shadow_ambient)
+        else:
+            img = shade(hc.prim, hc.normal, colours, R_wc[:3, :3], view.lighting, key)
+        if R.jpeg_quality:
+            img = mjpeg(img, R.jpeg_quality)
+        return img
 
     # -- per-camera constants -------------------------------------------------------------
     def _make_view(self, cam: SimCamera, clock: CameraClock, r: np.random.Generator) -> _View:
@@ -147,7 +260,7 @@ class Workcell:
     def _dynamic(self, t: float, tools) -> PackedScene:
         prims = person_primitives(self.joints_at(t), self.seq.subject, self.clothing, t)
         prims += tool_primitives(tools) + robot_primitives(t, self.robot_phase)
-        return pack(prims)
+        return pack(prims + nurse_primitives(self.nurse, t))
 
     def _render(self, hits0: Hits, dyn: PackedScene, T: np.ndarray, K: np.ndarray) -> Hits:
         hits = hits0.copy()
@@ -160,7 +273,12 @@ class Workcell:
         return labs, np.append(self.albedo[mats], 0.0), self.colours[mats]
 
     def _camera_frame(self, view: _View, cam_index: int, i: int, tools, r: np.random.Generator):
-        ft = frame_times(i, self.seq.fps, view.clock, r, self.timing)
+        R = self.realism
+        if R.any_timing_effect:
+            ft = frame_times_realistic(i, self.seq.fps, view.clock, self.timelines[cam_index], r, self.seq.seed,
+                                       cam_index, R, self.timing)
+        else:
+            ft = frame_times(i, self.seq.fps, view.clock, r, self.timing)
         intr: Intrinsics = view.cam.intrinsics
         t0 = time.perf_counter()
         dyn_d = self._dynamic(ft.t_depth, tools)
@@ -169,23 +287,33 @@ class Workcell:
         t0 = self._tick("raycast", t0)
         labs, albedo, _ = self._per_prim(dyn_d)
         labels = labs[hd.prim]  # index -1 picks the trailing NONE / 0.0
-        depth = measure_depth(hd.depth, hd.normal, albedo[hd.prim], view.rays,
-                              make_key(self.seq.seed, i, cam_index, 0),
-                              residual_bias_mm=view.residual_bias_mm,
-                              depth_shift_mm=view.cam.calib.depth_shift_mm,
-                              bridge_applies_shift=self.bridge_applies_shift, model=self.depth_model)
+        if R.any_depth_effect:
+            depth = self._measure_realistic(view, cam_index, i, hd, albedo, ft.t_depth, tools, labels)
+        else:
+            depth = measure_depth(hd.depth, hd.normal, albedo[hd.prim], view.rays,
+                                  make_key(self.seq.seed, i, cam_index, 0),
+                                  residual_bias_mm=view.residual_bias_mm,
+                                  depth_shift_mm=view.cam.calib.depth_shift_mm,
+                                  bridge_applies_shift=self.bridge_applies_shift, model=self.depth_model)
         t0 = self._tick("depth_model", t0)
         # colour: the scene at the colour camera's own time, from its own pose
         dyn_c = self._dynamic(ft.t_colour, tools)
         t0 = self._tick("scene", t0)
         hc = self._render(view.static_colour, dyn_c, view.T_colour_world, view.colour_K)
         t0 = self._tick("raycast", t0)
-        _, _, colours = self._per_prim(dyn_c)
-        R_wc = invert(view.T_colour_world)[:3, :3]
-        colour_img = shade(hc.prim, hc.normal, colours, R_wc, view.lighting,
-                           make_key(self.seq.seed, i, cam_index, 1))
         cal = view.cam.calib
-        colour = register_colour(depth, intr, colour_img, hc.depth, view.colour_K, cal.color_R, cal.color_t)
+        if R.any_colour_effect:
+            colour_img = self._colour_realistic(view, cam_index, i, hc, dyn_c)
+            K_reg = view.colour_K.copy()  # the factory registration is off by a pixel or two
+            K_reg[0, 2] += view.effects.registration[0]
+            K_reg[1, 2] += view.effects.registration[1]
+        else:
+            _, _, colours = self._per_prim(dyn_c)
+            R_wc = invert(view.T_colour_world)[:3, :3]
+            colour_img = shade(hc.prim, hc.normal, colours, R_wc, view.lighting,
+                               make_key(self.seq.seed, i, cam_index, 1))
+            K_reg = view.colour_K
+        colour = register_colour(depth, intr, colour_img, hc.depth, K_reg, cal.color_R, cal.color_t)
         self._tick("colour_model", t0)
         true_mm = np.where(np.isfinite(hd.depth), np.minimum(hd.depth * 1000.0, 65535.0), 0.0)
         frame = CameraFrame(view.cam.name, intr, depth, colour, labels, ft.depth, ft.colour, ft.points,

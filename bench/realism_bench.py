@@ -1,0 +1,108 @@
+"""Clean vs thesis realism (synth.realism) side by side, in one run: detection and tracking.
+
+    .venv/bin/python bench/realism_bench.py [--sequences 1:5,2:4,3:6,4:2,5:1] [--frames 40]
+                                            [--json out.json] [--md out.md]
+
+For each level, on the same subset of 5six sequences (subject:action, at most ``--frames``
+frames each): detection (person-mask IoU per camera, fused_within_3cm; evaluation's
+detection scorer) and tracking (A@10cm and E of the ``default`` and ``seed`` profiles on the
+fused clouds), plus render ms per four-camera frame (the detection pass's renders, after a
+warm-up sequence). Prints JSON (and writes it and a markdown table when asked).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fivesix_tracking.evaluation import (detection_scores_sequence, detect_sequence, score, summarise_detection,
+                                         track_sequence)
+from fivesix_tracking.synth.dataset import sequence
+from fivesix_tracking.synth.realism import LEVELS
+from fivesix_tracking.synth.workcell import Workcell
+
+DEFAULT_SUBSET = "1:5,2:4,3:6,4:2,5:1"  # one sequence of every subject; actions 1, 2, 4, 5, 6
+
+
+def _render_ms(level: str, subject: int, action: int, frames: int) -> float:
+    seq = sequence(subject, action, n_frames=frames + 1)
+    seq.realism = level
+    wc = Workcell(seq)
+    it = wc.frames()
+    next(it)  # numba compile / cache load
+    t0 = time.perf_counter()
+    n = sum(1 for _ in it)
+    return 1000.0 * (time.perf_counter() - t0) / max(n, 1)
+
+
+def run(subset: list[tuple[int, int]], frames: int) -> dict:
+    out: dict = {"benchmark": "realism", "sequences": [f"s{s}_a{a}" for s, a in subset], "frames_max": frames,
+                 "levels": {}}
+    for level in ("clean", "thesis"):
+        rows, datas = [], []
+        for s, a in subset:
+            seq = sequence(s, a)
+            seq.n_frames = min(seq.n_frames, frames)
+            seq.realism = level
+            rows += detection_scores_sequence(seq)
+            datas.append(detect_sequence(seq))
+        det = summarise_detection(rows)
+        ious = [v.get("iou") for v in det["cameras"].values() if v.get("iou") is not None]
+        res = {"detection": {"iou_mean": float(np.mean(ious)) if ious else None,
+                             "iou": {c: v.get("iou") for c, v in det["cameras"].items()},
+                             "fused_within_3cm": det["fused_within_3cm"],
+                             "arm_surface_coverage": det["arm_surface_coverage"], "frames": det["frames"]},
+               "tracking": {}}
+        for prof in ("default", "seed"):
+            outs = [track_sequence(d, prof) for d in datas]
+            sc = score(datas, outs, False)
+            res["tracking"][prof] = {"accuracy_10cm": sc.get("accuracy_10cm"), "mean_error_mm": sc.get("mean_error_mm"),
+                                     "per_sequence": {d.name: score([d], [o], False).get("accuracy_10cm")
+                                                      for d, o in zip(datas, outs)}}
+        res["sets"] = int(sum(len(d.clouds) for d in datas))
+        res["render_ms_per_frame"] = round(_render_ms(level, 1, 2, 10), 1)
+        out["levels"][level] = res
+    out["render_target_ms"] = 150
+    return out
+
+
+def markdown(r: dict) -> str:
+    c, t = r["levels"]["clean"], r["levels"]["thesis"]
+    f = lambda x, s=".3f": "-" if x is None else format(x, s)  # noqa: E731
+    lines = [f"Realism clean vs thesis on {', '.join(r['sequences'])} (at most {r['frames_max']} frames each)", "",
+             "| | clean | thesis |", "|---|---|---|",
+             f"| detection IoU (mean of cameras) | {f(c['detection']['iou_mean'])} | {f(t['detection']['iou_mean'])} |",
+             f"| fused within 3 cm | {f(c['detection']['fused_within_3cm'])} | {f(t['detection']['fused_within_3cm'])} |"]
+    for p in ("default", "seed"):
+        a, b = c["tracking"][p], t["tracking"][p]
+        lines.append(f"| {p}: A@10cm | {f(a['accuracy_10cm'], '.4f')} | {f(b['accuracy_10cm'], '.4f')} |")
+        lines.append(f"| {p}: E (mm) | {f(a['mean_error_mm'], '.1f')} | {f(b['mean_error_mm'], '.1f')} |")
+    lines.append(f"| fused sets | {c['sets']} | {t['sets']} |")
+    lines.append(f"| render ms / four-camera frame (s1_a2) | {c['render_ms_per_frame']} | {t['render_ms_per_frame']} |")
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--sequences", default=DEFAULT_SUBSET, help="subject:action pairs, comma separated")
+    ap.add_argument("--frames", type=int, default=40)
+    ap.add_argument("--json")
+    ap.add_argument("--md")
+    a = ap.parse_args()
+    subset = [tuple(int(x) for x in p.split(":")) for p in a.sequences.split(",")]
+    assert set(LEVELS) >= {"clean", "thesis"}
+    r = run(subset, a.frames)
+    text = json.dumps(r, indent=1)
+    print(text)
+    if a.json:
+        Path(a.json).write_text(text)
+    if a.md:
+        Path(a.md).write_text(markdown(r))
+
+
+if __name__ == "__main__":
+    main()
