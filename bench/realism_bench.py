@@ -7,7 +7,8 @@ For each level, on the same subset of 5six sequences (subject:action, at most ``
 frames each): detection (person-mask IoU per camera, fused_within_3cm; evaluation's
 detection scorer) and tracking (A@10cm and E of the ``default`` and ``seed`` profiles on the
 fused clouds), plus render ms per four-camera frame (the detection pass's renders, after a
-warm-up sequence). Prints JSON (and writes it and a markdown table when asked).
+warm-up frame; wall and process CPU time); ``--costs`` adds the CPU cost of each effect group.
+Prints JSON (and writes it and a markdown table when asked).
 """
 
 from __future__ import annotations
@@ -28,15 +29,33 @@ from fivesix_tracking.synth.workcell import Workcell
 DEFAULT_SUBSET = "1:5,2:4,3:6,4:2,5:1"  # one sequence of every subject; actions 1, 2, 4, 5, 6
 
 
-def _render_ms(level: str, subject: int, action: int, frames: int) -> float:
+def _render_ms(level, subject: int, action: int, frames: int) -> tuple[float, float]:
+    """(wall, process CPU) ms per four-camera frame of ``level`` (a name or a Realism)."""
     seq = sequence(subject, action, n_frames=frames + 1)
-    seq.realism = level
-    wc = Workcell(seq)
+    seq.realism = level if isinstance(level, str) else None
+    wc = Workcell(seq, realism=None if isinstance(level, str) else level)
     it = wc.frames()
     next(it)  # numba compile / cache load
-    t0 = time.perf_counter()
-    n = sum(1 for _ in it)
-    return 1000.0 * (time.perf_counter() - t0) / max(n, 1)
+    t0, c0 = time.perf_counter(), time.process_time()
+    n = max(sum(1 for _ in it), 1)
+    return 1000.0 * (time.perf_counter() - t0) / n, 1000.0 * (time.process_time() - c0) / n
+
+
+#: the effects grouped as they cost render time (bench --costs: thesis without each group)
+COST_GROUPS = {"motion_blur": ("blur_window_s",), "multipath": ("multipath_mm",),
+               "lateral": ("lateral_sd_px",), "bilateral": ("bilateral_gain",),
+               "shadows_highlights": ("shadows", "highlights"), "mjpeg": ("jpeg_quality",),
+               "clutter": ("nurse_fraction", "trolley", "drapes")}
+
+
+def render_costs(frames: int = 10) -> dict:
+    """CPU ms per frame (s1_a2) of clean, thesis, and thesis without each of COST_GROUPS."""
+    from fivesix_tracking.synth.realism import THESIS
+
+    out = {"clean": round(_render_ms("clean", 1, 2, frames)[1], 1), "thesis": round(_render_ms("thesis", 1, 2, frames)[1], 1)}
+    for g, names in COST_GROUPS.items():
+        out[f"thesis_without_{g}"] = round(_render_ms(THESIS.without(*names), 1, 2, frames)[1], 1)
+    return out
 
 
 def run(subset: list[tuple[int, int]], frames: int) -> dict:
@@ -64,7 +83,8 @@ def run(subset: list[tuple[int, int]], frames: int) -> dict:
                                      "per_sequence": {d.name: score([d], [o], False).get("accuracy_10cm")
                                                       for d, o in zip(datas, outs)}}
         res["sets"] = int(sum(len(d.clouds) for d in datas))
-        res["render_ms_per_frame"] = round(_render_ms(level, 1, 2, 10), 1)
+        wall, cpu = _render_ms(level, 1, 2, 10)
+        res["render_ms_per_frame"], res["render_cpu_ms_per_frame"] = round(wall, 1), round(cpu, 1)
         out["levels"][level] = res
     out["render_target_ms"] = 150
     return out
@@ -82,7 +102,11 @@ def markdown(r: dict) -> str:
         lines.append(f"| {p}: A@10cm | {f(a['accuracy_10cm'], '.4f')} | {f(b['accuracy_10cm'], '.4f')} |")
         lines.append(f"| {p}: E (mm) | {f(a['mean_error_mm'], '.1f')} | {f(b['mean_error_mm'], '.1f')} |")
     lines.append(f"| fused sets | {c['sets']} | {t['sets']} |")
-    lines.append(f"| render ms / four-camera frame (s1_a2) | {c['render_ms_per_frame']} | {t['render_ms_per_frame']} |")
+    lines.append(f"| render ms / four-camera frame (s1_a2, wall) | {c['render_ms_per_frame']} | {t['render_ms_per_frame']} |")
+    lines.append(f"| render CPU ms / frame (s1_a2) | {c['render_cpu_ms_per_frame']} | {t['render_cpu_ms_per_frame']} |")
+    if "render_costs" in r:
+        lines += ["", "Render CPU ms per frame, thesis without each effect group:", ""]
+        lines += [f"- {k}: {v}" for k, v in r["render_costs"].items()]
     return "\n".join(lines) + "\n"
 
 
@@ -90,12 +114,15 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--sequences", default=DEFAULT_SUBSET, help="subject:action pairs, comma separated")
     ap.add_argument("--frames", type=int, default=40)
+    ap.add_argument("--costs", action="store_true", help="also the render cost of each effect group")
     ap.add_argument("--json")
     ap.add_argument("--md")
     a = ap.parse_args()
     subset = [tuple(int(x) for x in p.split(":")) for p in a.sequences.split(",")]
     assert set(LEVELS) >= {"clean", "thesis"}
     r = run(subset, a.frames)
+    if a.costs:
+        r["render_costs"] = render_costs()
     text = json.dumps(r, indent=1)
     print(text)
     if a.json:

@@ -96,10 +96,9 @@ def main() -> None:
         cy, cx = int(np.median(ys)), int(np.median(xs))
         y0, x0 = max(cy - 35, 0), max(cx - 45, 0)
         zoom = lambda img: cv2.resize(img[y0:y0 + 70, x0:x0 + 90], (270, 210), interpolation=cv2.INTER_NEAREST)  # noqa: E731
-        rows.append(np.hstack([_label(c.color, f"{c.camera} clean"), _label(t.color, "thesis"),
-                               cv2.resize(np.hstack([zoom(c.color), zoom(t.color)]), (512, 199))]))
-    h = max(r.shape[0] for r in rows)
-    rows = [np.pad(r, ((0, h - r.shape[0]), (0, max(x.shape[1] for x in rows) - r.shape[1]), (0, 0))) for r in rows]
+        z2 = np.hstack([zoom(c.color), zoom(t.color)])
+        z2 = np.pad(z2, ((0, c.color.shape[0] - z2.shape[0]), (0, 0), (0, 0)))
+        rows.append(np.hstack([_label(c.color, f"{c.camera} clean"), _label(t.color, "thesis"), z2]))
     paths["colour"] = str(out / "colour.png")
     cv2.imwrite(paths["colour"], np.vstack(rows))
 

@@ -1,10 +1,12 @@
 """Render-time benchmark of the synthetic workcell: prints JSON.
 
-    .venv/bin/python bench/render_bench.py [--frames N] [--subject S --action A] [--size]
+    .venv/bin/python bench/render_bench.py [--frames N] [--subject S --action A] [--size] [--realism L]
 
 Reports ms per four-camera frame (total and per stage) after a warm-up frame (numba compile),
 and with --size the bag bytes per frame with and without points (one short sequence written to
 a temporary directory) and the projected size of the whole 5six dataset (2398 frames).
+``cpu_ms_per_frame`` is the process CPU time per frame (all threads): on a shared machine it
+moves less with the load than the wall time does.
 """
 
 import argparse
@@ -24,20 +26,27 @@ def main() -> None:
     ap.add_argument("--subject", type=int, default=1)
     ap.add_argument("--action", type=int, default=2)
     ap.add_argument("--size", action="store_true")
+    ap.add_argument("--realism", help="synth.realism level (default: realism.DEFAULT_REALISM)")
     a = ap.parse_args()
-    wc = Workcell(sequence(a.subject, a.action, n_frames=a.frames + 1))
+    seq = sequence(a.subject, a.action, n_frames=a.frames + 1)
+    seq.realism = a.realism
+    wc = Workcell(seq)
     it = wc.frames()
     next(it)  # warm-up: numba compile / cache load
     wc.stage_s.clear()
     t0 = time.perf_counter()
+    c0 = time.process_time()
     n = sum(1 for _ in it)
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     out = {
         "benchmark": "render",
         "sequence": wc.seq.name,
         "cameras": len(wc.rig),
         "frames": n,
+        "realism": wc.realism.name,
         "ms_per_frame": round(1000 * wall / n, 1),
+        "cpu_ms_per_frame": round(1000 * cpu / n, 1),
         "stage_ms_per_frame": {k: round(1000 * v / n, 1) for k, v in sorted(wc.stage_s.items())},
         "target_ms_per_frame": 100,
     }
