@@ -298,11 +298,18 @@ def test_registration_error_shifts_colour_not_depth(frames):
                for a, b in zip(frames["registration"].cameras, frames["clean"].cameras))
 
 
-def test_clean_level_is_the_default_renderer(frames):
+def test_level_from_the_sequence_or_the_default(frames, monkeypatch):
+    import fivesix_tracking.synth.realism as rm
+
     seq = sequence(1, 4, n_frames=3)
+    seq.realism = "clean"
     f = list(Workcell(seq).frames(2, 3))[0]
     for a, b in zip(f.cameras, frames["clean"].cameras):
         assert np.array_equal(a.depth, b.depth) and np.array_equal(a.color, b.color)
+    seq.realism = None
+    monkeypatch.setattr(rm, "DEFAULT_REALISM", "thesis")
+    assert Workcell(seq).realism is THESIS
+    assert Workcell(seq, realism="clean").realism is CLEAN  # the argument wins
 
 
 def test_thesis_frame_differs_and_keeps_truth(frames):
