@@ -183,7 +183,7 @@ def test_interference_episodes_per_camera():
     assert all(len(e) for e in eps)
     on = np.mean([np.mean([in_spell(t, e) for t in np.arange(0, 80, 0.2)]) for e in eps])
     assert 0.05 < on < 0.40
-    assert not any(len(v.effects.interference) for v in Workcell(sequence(1, 1, n_frames=400))._views)
+    assert not any(len(v.effects.interference) for v in Workcell(sequence(1, 1, n_frames=400), realism=CLEAN)._views)
 
 
 # -- timing ---------------------------------------------------------------------------------------
@@ -329,7 +329,7 @@ def test_trolley_drapes_and_nurse_are_rendered_as_clutter():
     seq = sequence(1, 1, n_frames=60)
     R = THESIS.without(*[f for f in ("lateral_sd_px", "bilateral_gain", "multipath_mm", "blur_window_s")])
     wc = Workcell(seq, realism=R)
-    assert len(wc.static) > len(Workcell(seq).static) + 10  # trolley and drape folds
+    assert len(wc.static) > len(Workcell(seq, realism=CLEAN).static) + 10  # trolley and drape folds
     # force a nurse crossing in the middle of the sequence
     from fivesix_tracking.synth.clutter import Nurse
     from fivesix_tracking.synth.materials import INDEX
