@@ -63,6 +63,8 @@ def cmd_synth(args: argparse.Namespace) -> int:
     except (DatasetError, RigError, ValueError, FileNotFoundError) as e:
         print(f"fivesix synth: {e}", file=sys.stderr)
         return 2
+    for seq in seqs:  # --realism (synth.realism)
+        seq.realism = args.realism
     out = Path(args.out)
     summaries = []
     for seq in seqs:
@@ -214,6 +216,7 @@ def _eval_datas(args, progress_label=True):
     rig = load_rig(args.rig) if args.rig else None  # --rig: render the dataset with these cameras
     seqs = named_dataset(args.dataset, fps=args.fps, subjects=args.subjects, actions=args.actions, clips=args.clips)
     for s in seqs:
+        s.realism = getattr(args, "realism", None)  # --realism (synth.realism)
         if args.frames:
             s.n_frames = min(s.n_frames, args.frames)
         if args.body:
@@ -343,6 +346,7 @@ def _print_eval(r: dict) -> None:
 def build_parser() -> argparse.ArgumentParser:
     """The ``fivesix`` argument parser with one sub-command per ``cmd_*`` function."""
     from .synth.dataset import ACTIONS, MOTION_CLIPS
+    from .synth.realism import DEFAULT_REALISM, LEVELS
     from .synth.subjects import SUBJECTS
     from .synth.workcell import BODIES
 
@@ -368,6 +372,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--points", action="store_true", help="with --dataset: include sd/points")
     s.add_argument("--body", choices=BODIES, help="the person: skinned mesh or capsules (default: the dataset's)")
     s.add_argument("--json", action="store_true")
+    s.add_argument("--realism", choices=sorted(LEVELS),
+                   help=f"Kinect v2 effects rendered (synth.realism; default {DEFAULT_REALISM})")
     s.add_argument("--out", required=True)
     s.set_defaults(func=cmd_synth)
 
@@ -395,6 +401,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--horizon", type=float, default=0.3, metavar="S",
                    help="containment: horizon of the predicted envelope when the tracker has none of its own (s)")
     e.add_argument("--json", action="store_true")
+    e.add_argument("--realism", choices=sorted(LEVELS),
+                   help=f"with --dataset: Kinect v2 effects rendered (synth.realism; default {DEFAULT_REALISM})")
     e.add_argument("--plot", help="write PNG figures with this path prefix")
     e.set_defaults(func=cmd_eval)
 

@@ -287,9 +287,12 @@ class FusedCache:
     def key(self, seq, cameras, detection, singles: bool = False, rig=None) -> str:
         """The cache key of ``seq`` detected with ``cameras`` and ``detection`` (and singles) on
         ``rig`` (a list of SimCamera, None: the default rig): its name and a hash of everything
-        that changes the clouds (the body model included)."""
+        that changes the clouds (the body model and the realism level included)."""
+        from .synth.realism import realism_level
+
         parts = (seq.name, seq.seed, seq.fps, seq.n_frames, sorted(cameras or []),
-                 sorted((detection or {}).items()), singles, self.code_hash(), getattr(seq, "body", "capsules"))
+                 sorted((detection or {}).items()), singles, self.code_hash(), getattr(seq, "body", "capsules"),
+                 realism_level(getattr(seq, "realism", None)))
         sig = rig_signature(rig)
         h = hashlib.sha1(repr(parts if sig is None else parts + (sig,)).encode())
         return f"{seq.name}-{h.hexdigest()[:16]}"
@@ -500,6 +503,7 @@ def detection_scores(args, text: bool = False):
         rig = load_rig(args.rig) if getattr(args, "rig", None) else None
         for seq in named_dataset(args.dataset or "5six", fps=args.fps, subjects=args.subjects, actions=args.actions,
                                  clips=getattr(args, "clips", None)):
+            seq.realism = getattr(args, "realism", None)
             if args.frames:
                 seq.n_frames = min(seq.n_frames, args.frames)
             if getattr(args, "body", None):
