@@ -284,12 +284,14 @@ def _num(v) -> float | None:
 
 
 # ------------------------------------------------------------------------------ the run
-def params_for(seq: Path, out: Path, rate: float, slop: float, timeout: float) -> Path:
+def params_for(seq: Path, out: Path, rate: float, slop: float, timeout: float, profile: str | None = None,
+               max_lag: float = 0.0) -> Path:
     return gm.bag_params_file(seq, out, overrides={
         "/**": {"segmenter": {"inter_message_lower_bound": 0.015}},
         "fusion": {"slop": slop, "timeout": timeout},
+        **({"tracker": {"profile": profile}} if profile else {}),
         "player": {"rate": rate, "topics": gm.camera_topics(CAMERAS), "wait_for_subscribers": 1, "delay": 1.0,
-                   "publish_clock": True, "clock_rate": 20.0},
+                   "publish_clock": True, "clock_rate": 20.0, "max_lag": max_lag},
     })
 
 
@@ -300,11 +302,11 @@ def run(a: argparse.Namespace) -> dict:
     window_bag_s = a.seconds * a.rate
     seq = ensure_bag(a.subject, a.action, (a.warmup + a.seconds) * a.rate + TAIL_S, Path(a.cache), quiet)
     idx = bag_index(seq)
-    run_dir = Path(a.out) / f"graph_{time.strftime('%Y%m%d_%H%M%S')}"
+    run_dir = Path(a.out) / f"graph_{time.strftime('%Y%m%d_%H%M%S')}_{a.profile or 'shipped'}"
     run_dir.mkdir(parents=True, exist_ok=True)
     os.environ["ROS_LOG_DIR"] = str(run_dir / "ros_log")
     configure_process()  # this process's probe: the 64 MB shared-memory profile, mallopt
-    pf = params_for(seq, run_dir / "params.yaml", a.rate, a.slop, a.timeout)
+    pf = params_for(seq, run_dir / "params.yaml", a.rate, a.slop, a.timeout, a.profile, a.player_max_lag)
     domain = a.domain if a.domain is not None else 1 + os.getpid() % 101
 
     load_start = gm.loadavg()
@@ -315,7 +317,7 @@ def run(a: argparse.Namespace) -> dict:
     env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
     err_path = run_dir / "launch.err"
     cmd = [sys.executable, "-m", "fivesix_tracking.cli", "launch", "--bag", str(seq), "--params-file", str(pf),
-           "--domain", str(domain)]
+           "--domain", str(domain), "--single-process" if a.single_process else "--processes"]
     log(f"{' '.join(cmd[1:])} (log {err_path})", quiet)
     with open(err_path, "wb") as err, open(run_dir / "launch.out", "wb") as out:
         launcher = subprocess.Popen(cmd, env=env, stdout=out, stderr=err, stdin=subprocess.DEVNULL,
@@ -387,7 +389,8 @@ def summarise(a, seq, idx, probe, cpu, run_dir, pf, code, text, loads, window_ba
     res: dict = {"benchmark": "graph", "sequence": seq.name, "bag": str(seq / "bag"), "cameras": len(CAMERAS),
                  "fps": FPS, "rate": rate, "input_hz": input_hz, "warmup_s": a.warmup, "window_s": a.seconds,
                  "fusion_slop_s": a.slop, "fusion_timeout_s": a.timeout, "params_file": str(pf),
-                 "run_dir": str(run_dir), "launcher_exit": code}
+                 "run_dir": str(run_dir), "launcher_exit": code, "profile": a.profile or "shipped",
+                 "single_process": bool(a.single_process)}
     stages: dict = {}
     # player: the probe hears one camera's depth images (best effort, as the segmenters do)
     d0 = CAMERAS[0]
@@ -400,6 +403,9 @@ def summarise(a, seq, idx, probe, cpu, run_dir, pf, code, text, loads, window_ba
                         "probe_camera": d0, "rate_hz": round(pl["received"] / wall_s, 2),
                         "probe_received": pl["received"], "probe_lost": sent - pl["received"],
                         "due_to_receipt_ms": gm.stats_ms(pl_lat), "cpu_cores": cpu.cores("player", t0_s, t1_s)}
+    skipped = re.findall(r"skipped (\d+) overdue by more than max_lag", text)
+    stages["player"]["max_lag_s"] = a.player_max_lag
+    stages["player"]["skipped_late_whole_run"] = int(skipped[-1]) if skipped else 0
     stamp_to_log = [(lg - s) / 1e6 for c in CAMERAS for s, lg in idx["depth"].get(c, {}).items() if w0 <= s < w1]
     stages["player"]["bag_stamp_to_log_ms"] = gm.stats_ms(stamp_to_log)
     for c in CAMERAS:
@@ -415,7 +421,8 @@ def summarise(a, seq, idx, probe, cpu, run_dir, pf, code, text, loads, window_ba
                           "unaccounted": (inputs - out - sum(counts.values())) if dt and out is not None else None},
               "latency_ms": probed(f"/{c}/person/points")["latency_ms"] if probe.arrivals.get(f"/{c}/person/points")
               else None,
-              "segment_ms_mean": d.last("segment_ms_mean", t1_ns), "cpu_cores": cpu.cores(name, t0_s, t1_s)}
+              "segment_ms_mean": d.last("segment_ms_mean", t1_ns),
+              "core_cpu_ms": d.last("segment_cpu_ms_mean", t1_ns), "cpu_cores": cpu.cores(name, t0_s, t1_s)}
         stages[name] = st
     d = Diag(probe, "fusion")
     counts, dt = d.delta(["sets_published", "dropped_late", "dropped_incomplete", "skipped_busy", "fuse_errors",
@@ -433,6 +440,7 @@ def summarise(a, seq, idx, probe, cpu, run_dir, pf, code, text, loads, window_ba
         "dropped": {"frames": inputs - out if dt and out is not None else None, **counts},
         "sets_by_cameras": dict(sorted(by_cams.items())),
         "latency_ms": probed("/fivesix/person/points")["latency_ms"], "fuse_ms_mean": d.last("fuse_ms_mean", t1_ns),
+        "core_cpu_ms": d.last("fuse_cpu_ms_mean", t1_ns),
         "camera_events": [{"event": s["event"], "camera": s.get("camera")} for r, s in probe.status
                           if s.get("node") == "fusion" and s.get("event") in ("camera_stale", "camera_back")
                           and t0_ns <= r < t1_ns],
@@ -441,18 +449,22 @@ def summarise(a, seq, idx, probe, cpu, run_dir, pf, code, text, loads, window_ba
     counts, dt = d.delta(["frames", "skipped_busy", "out_of_order", "errors", "dropped_bad_messages"], t0_ns, t1_ns)
     out = counts.pop("frames", None)
     fused_in = stages["fusion"]["outputs"]
-    proc = [s["processing_ms"] for r, s in probe.status if s.get("node") == "tracker" and "processing_ms" in s
-            and t0_ns <= r < t1_ns]
+    tstat = [s for r, s in probe.status if s.get("node") == "tracker" and "processing_ms" in s and t0_ns <= r < t1_ns]
+    proc = [s["processing_ms"] for s in tstat]
+    radius = [s["envelope_radius_m"] for s in tstat if s.get("envelope_radius_m") is not None]
     stages["tracker"] = {
         "rate_hz": round(out / dt, 2) if dt and out is not None else None, "outputs": out,
         "dropped": {"sets": fused_in - out if fused_in is not None and out is not None else None, **counts},
         "latency_ms": probed("/fivesix/joints")["latency_ms"], "processing_ms": gm.stats_ms(proc),
-        "cpu_cores": cpu.cores("tracker", t0_s, t1_s)}
+        "core_cpu_ms": d.last("step_cpu_ms_mean", t1_ns), "cpu_cores": cpu.cores("tracker", t0_s, t1_s)}
     for name, st in stages.items():  # CPU a processed frame costs, and what the input rate would take
         hz, cores = st.get("rate_hz"), st.get("cpu_cores")
         if hz and cores is not None:
             st["cpu_ms_per_output"] = round(1000.0 * cores / hz, 1)
             st["cores_needed_at_input_rate"] = round(cores / hz * input_hz, 2)
+            core = st.get("core_cpu_ms")
+            if core:  # the node's CPU per output against its core call's own CPU (thread time)
+                st["node_over_core"] = round(st["cpu_ms_per_output"] / core, 2)
     res["stages"] = stages
     nodes = ["player", *(f"segmenter_{c}" for c in CAMERAS), "fusion", "tracker"]
     need = [stages[n].get("cores_needed_at_input_rate") for n in nodes]
@@ -460,12 +472,32 @@ def summarise(a, seq, idx, probe, cpu, run_dir, pf, code, text, loads, window_ba
     res["graph_cpu_cores"] = round(sum(stages[n]["cpu_cores"] or 0.0 for n in nodes), 2)
     res["probe_cpu_cores"] = cpu.cores("probe", t0_s, t1_s)
     res["launcher_cpu_cores"] = cpu.cores("launcher", t0_s, t1_s)
+    if a.single_process:  # one process: the launcher's CPU is the whole graph's, the player's included
+        res["graph_cpu_cores"] = res["launcher_cpu_cores"]
+        res["graph_cores_needed_at_input_rate"] = None
     frames_in = int(np.sum((idx["frames_ns"] >= w0) & (idx["frames_ns"] < w1)))
     tr = stages["tracker"]
+    # the player's own lag (its images' receipt against their schedule) apart from the graph's:
+    # per joints message, its receipt minus the receipt of the probed camera's depth image whose
+    # stamp is nearest (within half a frame period + the 30 ms clock offsets)
+    depth = sorted((st_, r) for r, st_ in probe.arrivals[f"/{d0}/sd/image_depth_rect"])
+    d_st = np.array([x[0] for x in depth], dtype=np.int64)
+    d_rc = np.array([x[1] for x in depth], dtype=np.float64)
+    graph_lat = []
+    if len(d_st):
+        for r, st_ in probe.arrivals["/fivesix/joints"]:
+            if not w0 <= st_ < w1:
+                continue
+            k = int(np.clip(np.searchsorted(d_st, st_), 1, len(d_st) - 1))
+            k = k - 1 if abs(d_st[k - 1] - st_) <= abs(d_st[k] - st_) else k
+            if abs(d_st[k] - st_) <= 0.5 * NS / FPS + 0.03 * NS:
+                graph_lat.append((r - d_rc[k]) / 1e6)
     res["end_to_end"] = {
         "input_sets": frames_in, "rate_hz": tr["rate_hz"], "latency_ms": tr["latency_ms"],
+        "player_lag_ms": stages["player"]["due_to_receipt_ms"], "graph_latency_ms": gm.stats_ms(graph_lat),
         "tracked": round(tr["rate_hz"] * wall_s) if tr["rate_hz"] is not None else None,
         "dropped_sets": frames_in - round(tr["rate_hz"] * wall_s) if tr["rate_hz"] is not None else None,
+        "envelope_radius_mm_mean": round(1000 * float(np.mean(radius)), 1) if radius else None,
         "fused_with_all_cameras_share": round(by_cams.get(str(len(CAMERAS)), 0) / max(len(sets), 1), 3)}
     res["machine"] = {"cores": os.cpu_count(), "loadavg_start": loads[0], "loadavg_end": loads[1],
                       **cpu.machine_busy(t0_s, t1_s)}
@@ -512,7 +544,9 @@ def bottleneck(res: dict, input_hz: float) -> dict | None:
 
 def text_summary(r: dict) -> str:
     m = r["machine"]
-    lines = [f"graph at {r['input_hz']:g} Hz input, {r['window_s']:g} s window ({r['sequence']}); machine: "
+    e = r["end_to_end"]
+    lines = [f"graph at {r['input_hz']:g} Hz input, {r['window_s']:g} s window ({r['sequence']}, profile "
+             f"{r['profile']}, {'one process' if r['single_process'] else 'a process a node'}); machine: "
              f"{m.get('busy_share')} of {m['cores']} cores busy, load {m['loadavg_start']}; graph "
              f"{r['graph_cpu_cores']} cores (would need {r['graph_cores_needed_at_input_rate']}), "
              f"probe {r['probe_cpu_cores']}"]
@@ -520,6 +554,10 @@ def text_summary(r: dict) -> str:
         lat = s.get("latency_ms") or s.get("due_to_receipt_ms") or {}
         lines.append(f"  {name:22s} {s.get('rate_hz')!s:>6} Hz  latency p50 {lat.get('p50')} p99 {lat.get('p99')} ms  "
                      f"cpu {s.get('cpu_cores')}  dropped {s.get('dropped', s.get('probe_lost'))}")
+    lines.append(f"  end to end {e['rate_hz']} Hz, latency p50 {e['latency_ms'].get('p50')} p99 "
+                 f"{e['latency_ms'].get('p99')} ms; the player's lag p50 {(e['player_lag_ms'] or {}).get('p50')} ms, "
+                 f"the graph's (depth receipt to joints) p50 {e['graph_latency_ms'].get('p50')} p99 "
+                 f"{e['graph_latency_ms'].get('p99')} ms; all cameras {e['fused_with_all_cameras_share']}")
     b = r["bottleneck"]
     lines.append("keeps up" if b is None else f"bottleneck: {b['stage']} at {b['rate_hz']} Hz "
                  f"({b['deficit_hz']} Hz short of {b['target_hz']:g})")
@@ -541,13 +579,25 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cache", default=str(REPO / ".cache" / "bench"), help="where the 30 Hz bag is kept")
     ap.add_argument("--out", default=str(REPO / "out" / "bench"), help="run folders (params, logs)")
     ap.add_argument("--json", action="store_true", help="only the JSON on stdout (no progress, no summary)")
+    ap.add_argument("--profile", choices=["seed", "default", "both", "shipped"], default="both",
+                    help="tracker profile (both: one run each, seed then default; shipped: the params file's)")
+    ap.add_argument("--player-max-lag", type=float, default=0.0,
+                    help="the player skips camera messages overdue by more than this (s; 0: never), as a camera "
+                         "drops frames its host cannot take")
+    ap.add_argument("--single-process", action="store_true",
+                    help="fivesix launch --single-process (all nodes in one process) instead of one process a node")
     a = ap.parse_args(argv)
     if not (a.seconds > 0 and a.rate > 0 and a.warmup >= 0):
         ap.error("--seconds and --rate must be > 0, --warmup >= 0")
-    r = run(a)
-    print(json.dumps(r, indent=1))
-    if not a.json:
-        print(text_summary(r), file=sys.stderr)
+    profiles = ["seed", "default"] if a.profile == "both" else [None if a.profile == "shipped" else a.profile]
+    runs = {}
+    for prof in profiles:
+        a.profile = prof
+        runs[prof or "shipped"] = r = run(a)
+        if not a.json:
+            print(text_summary(r), file=sys.stderr)
+    out = next(iter(runs.values())) if len(runs) == 1 else {"benchmark": "graph", "profiles": runs}
+    print(json.dumps(out, indent=1))
     return 0
 
 

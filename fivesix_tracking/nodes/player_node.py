@@ -22,6 +22,10 @@ Parameters (all read-only):
 ``wait_topics``   string[] []   the topics ``wait_for_subscribers`` looks at (empty: every
                                 played topic; ones the bag lacks are ignored)
 ``delay``         double 0.0    then wait this many seconds more
+``max_lag``       double 0.0    skip a sensor message (``/kinect2_*/sd/*``) due more than this
+                                long ago (wall s; 0: never): on a saturated machine the player
+                                then drops frames, as a camera does, instead of falling
+                                ever further behind its schedule (counted: ``skipped_late``)
 ================  ============  =========================================================
 
 ``/clock`` is published on a wall-time grid of ``1 / clock_rate`` s from the start of each pass;
@@ -78,6 +82,8 @@ PARAMS = (
           type=Parameter.Type.STRING_ARRAY),
     Param("delay", 0.0, "seconds to wait before playing (after wait_for_subscribers)",
           check=lambda v: v >= 0, expected="seconds >= 0"),
+    Param("max_lag", 0.0, "a camera message due more than this long ago (wall s) is skipped, as a camera "
+          "drops the frames its host cannot take (0: never skip)", check=lambda v: v >= 0, expected="seconds >= 0"),
 )
 
 
@@ -148,6 +154,8 @@ class PlayerNode(FivesixNode):
         self._clock_step_ns = int(round(p.rate * NS / p.clock_rate))
         self._clock_period = 1.0 / p.clock_rate
         self.published = 0
+        self.skipped_late = 0
+        self._sensor = {t: is_sensor_topic(t) for t in self._pubs}
         self.passes = 0
         n_msgs = sum(bag_topics[t][1] for t in self._pubs)
         self.get_logger().info(
@@ -177,8 +185,9 @@ class PlayerNode(FivesixNode):
                 if not p.loop:
                     break
             self._flush()
+            skipped = f", skipped {self.skipped_late} overdue by more than max_lag" if self.skipped_late else ""
             self.request_exit(EXIT_OK, f"played {self.published} messages in {self.passes} pass(es), "
-                                       f"{time.monotonic() - t0:.2f} s")
+                                       f"{time.monotonic() - t0:.2f} s{skipped}")
         except BagReadError as exc:
             self.request_exit(EXIT_FAILED, str(exc))
         except Exception as exc:  # noqa: BLE001 - report in one line, end the process
@@ -195,6 +204,9 @@ class PlayerNode(FivesixNode):
             due = wall0 + (rec.log_ns - start_ns) / NS / p.rate
             if not self._wait_until(due, wall0, start_ns):
                 return False
+            if p.max_lag > 0 and self._sensor[rec.topic] and time.monotonic() - due > p.max_lag:
+                self.skipped_late += 1  # overdue: a camera drops it rather than delivering it late
+                continue
             self._pubs[rec.topic].publish(rec.data)
             self.published += 1
         return not self._stop.is_set()
