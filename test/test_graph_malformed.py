@@ -449,3 +449,49 @@ def test_tracker_drops_bad_clouds_and_reports_nobody_for_an_empty_one(rig):
     assert_logged(r.procs["tracker"], [text for _, text in bad])
     assert f"{FUSED}: 25 of 600 points NaN or inf, left out (25 so far)" in r.procs["tracker"].stderr
     assert r.procs["tracker"].poll() is None
+
+
+# ------------------------------------------------------------------------------ undecodable bytes
+def test_nodes_drop_bytes_that_do_not_decode_and_go_on(rig):
+    """The nodes subscribe raw (nodes/raw.py): bytes that end early or carry a length beyond the
+    buffer are one line naming the topic and what is wrong, counted, and the node goes on."""
+    from rclpy.serialization import serialize_message
+
+    from fivesix_tracking import wire
+
+    r = rig
+    rng = np.random.default_rng(11)
+
+    def why(parse, data: bytes, topic: str) -> str:
+        try:
+            parse(data)
+        except wire.CdrError as exc:
+            return f"{topic}: {exc}"
+        raise AssertionError("decodes")
+
+    cloud = lambda fid: msgs.xyz_to_cloud(  # noqa: E731
+        (rng.normal(0.0, 0.15, (600, 3)) + [0.0, 0.0, 1.3]).astype(np.float32), r.stamp(), fid)
+    short = serialize_message(cloud("workcell"))[:-9]
+    long_frame = bytearray(serialize_message(cloud("workcell")))
+    long_frame[12:16] = (1 << 30).to_bytes(4, "little")  # the frame_id's length
+    long_frame += bytes(-len(long_frame) % 4)  # what the subscriber gets: Fast DDS pads the payload to 4 bytes
+    f = r.frame
+    depth = serialize_message(msgs.array_to_image(f.depth, "16UC1", r.stamp(), f.frame_id))[:5000]
+    cases = [
+        ("tracker", r.tracker_pub, short, why(wire.parse_point_cloud2, short, FUSED)),
+        ("tracker", r.tracker_pub, bytes(long_frame), why(wire.parse_point_cloud2, bytes(long_frame), FUSED)),
+        ("fusion", r.cloud_pub["kinect2_1"], short, why(wire.parse_point_cloud2, short, PERSON)),
+        ("segmenter", r.seg_pub[DEPTH], depth, why(wire.parse_image, depth, DEPTH)),
+    ]
+    assert "truncated at 'data'" in cases[0][3] and "truncated at 'header.frame_id'" in cases[1][3]
+    for name, pub, data, text in cases:
+        deadline = time.monotonic() + DEADLINE
+        while not logged(r.procs[name], text):  # the depth topic is best effort: resent until logged
+            assert time.monotonic() < deadline, f"{name} did not log: {text}"
+            pub.publish(data)
+            _spin_for(r, lambda: logged(r.procs[name], text), 1.0)
+    # alive and still working
+    st = msgs.header_ns(m := cloud("workcell"))
+    r.tracker_pub.publish(m)
+    r.spin_until(lambda: any(s["stamp_ns"] == st for s in status_json(r.status, "tracker")), "the tracker's output")
+    r.alive()

@@ -30,12 +30,18 @@ Its first cloud after that takes it back. Either change is logged, and reported 
 
     {"node": "fusion", "event": "set", "stamp_ns": .., "cameras": [fused cameras],
      "missing_cameras": [configured, not in this set], "stale_cameras": [..],
-     "points": N, "points_merged": M, "fuse_ms": ..}
+     "points": N, "points_merged": M, "fuse_ms": .., "rate_hz": .., "skipped_busy": ..}
+
+(``rate_hz``: sets fused per second over the last 5 s, the effective rate; ``skipped_busy``:
+sets dropped so far because a newer one was waiting, see below)
 
 and on a change ``{"node": "fusion", "event": "camera_stale" | "camera_back", "camera": ..,
 "stamp_ns": .., "active_cameras": [..], "stale_cameras": [..]}``.
 
-Bad input never ends the node. A cloud with a bad field layout (no float32 x/y/z, a field beyond
+The clouds come in raw (:mod:`.raw`: CDR bytes read through numpy views) and the fused cloud
+goes out pre-serialized; ``fuse_cpu_ms_mean`` in ``/diagnostics`` is the fusion call's own CPU.
+
+Bad input never ends the node. Bytes that do not decode as a PointCloud2, a cloud with a bad field layout (no float32 x/y/z, a field beyond
 point_step), truncated data, or in a frame other than its camera's ``<base_name>_ir_optical_frame``
 (fused with that camera's extrinsics its points would land in the wrong place; an empty frame_id
 is taken as the camera's) is dropped with one throttled warning and counted
@@ -73,7 +79,7 @@ from std_msgs.msg import String
 
 from ..fusion import CloudFusion, FusionConfig, FusionError
 from ..set_assembler import SetAssembler
-from . import msgs
+from . import msgs, raw
 from .qos import RELIABLE_QOS
 from ..warm_up import warm_up_fusion
 from .runtime import FivesixNode, Param, ParameterError, drop_bad_messages, run_node, warm_up_kernels
@@ -158,6 +164,7 @@ class FusionNode(FivesixNode):
         self.last_in_ns = 0
         self.sets = RateWindow()
         self.fuse_ms: deque[float] = deque(maxlen=100)
+        self.fuse_cpu_ms: deque[float] = deque(maxlen=100)  # the core call's own CPU (thread time)
         self.last_set: dict[str, Any] = {}
         self.dropped_late = 0
         self.dropped_incomplete = 0
@@ -174,7 +181,7 @@ class FusionNode(FivesixNode):
             topic = f"/{cam.base_name}/person/points"
             cb = drop_bad_messages(self, topic, partial(self.on_cloud, cam.name, topic), p.log_throttle)
             self._callbacks.append(cb)
-            self.create_subscription(PointCloud2, topic, cb, RELIABLE_QOS)
+            self.create_subscription(PointCloud2, topic, cb, RELIABLE_QOS, raw=True)  # CDR bytes: nodes/raw.py
         self.create_timer(CHECK_PERIOD_S, self.check_cameras)
         self.create_timer(p.diagnostics_period, self.publish_diagnostics)
         self.get_logger().info(
@@ -199,7 +206,8 @@ class FusionNode(FivesixNode):
             self.dropped_incomplete += a.dropped_incomplete
             a.dropped_late = a.dropped_incomplete = 0
 
-    def on_cloud(self, camera: str, topic: str, msg: PointCloud2) -> None:
+    def on_cloud(self, camera: str, topic: str, data: bytes) -> None:
+        msg = raw.point_cloud(data, topic)
         xyz, nonfinite = msgs.cloud_to_points(msg, topic, frame_id=self.by_name[camera].frame_id)
         stamp = msgs.header_ns(msg)
         if nonfinite:
@@ -245,16 +253,18 @@ class FusionNode(FivesixNode):
     def _fuse(self, job: tuple[int, dict[str, np.ndarray], list[str]]) -> None:
         """The core call and the outputs (worker thread)."""
         stamp, members, stale = job
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         fused = self.fusion.fuse(members)
         self.fuse_ms.append(1000.0 * (time.perf_counter() - t0))
-        self.pub.publish(msgs.xyz_to_cloud(fused.points, stamp, self.p.workcell_frame, OUT_TOPIC))
+        self.fuse_cpu_ms.append(1000.0 * (time.thread_time() - c0))
+        self.pub.publish(raw.cloud_xyz(fused.points, stamp, self.p.workcell_frame, OUT_TOPIC))
         self.sets.add()
         cams = [c for c in self.order if c in members]
         self.last_set = {"node": NODE_NAME, "event": "set", "stamp_ns": stamp, "cameras": cams,
                          "missing_cameras": [c for c in self.order if c not in members],
                          "stale_cameras": stale, "points": len(fused.points),
-                         "points_merged": int(fused.n_merged), "fuse_ms": round(self.fuse_ms[-1], 2)}
+                         "points_merged": int(fused.n_merged), "fuse_ms": round(self.fuse_ms[-1], 2),
+                         "rate_hz": round(self.sets.rate(), 2), "skipped_busy": self.worker.replaced}
         self.pub_status.publish(msgs.json_string(self.last_set))
 
     def _fuse_failed(self, exc: Exception) -> None:
@@ -324,6 +334,7 @@ class FusionNode(FivesixNode):
             "cameras_last_set": self.last_set.get("cameras", []), "points_last_set": self.last_set.get("points", 0),
             "fuse_ms_median": float(np.median(ms)) if ms else math.nan,  # of the last 100 sets
             "fuse_ms_mean": float(np.mean(ms)) if ms else math.nan, "fuse_ms_max": float(np.max(ms)) if ms else math.nan,
+            "fuse_cpu_ms_mean": float(np.mean(self.fuse_cpu_ms)) if self.fuse_cpu_ms else math.nan,
             "dropped_late": self.dropped_late, "dropped_incomplete": self.dropped_incomplete,
             "skipped_busy": self.worker.replaced, "fuse_errors": self.fuse_errors,
             "dropped_bad_messages": sum(bad.values()), "dropped_nonfinite_points": sum(self.nonfinite.values())}))

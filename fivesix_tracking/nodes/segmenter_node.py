@@ -42,7 +42,12 @@ that arrives while the previous one is still being segmented replaces the one wa
 (``skipped_busy`` in ``/diagnostics``), so an overloaded machine drops frames instead of
 publishing ever staler ones.
 
-Bad input never ends the node: a wrong encoding or size, truncated image data, a camera_info
+The inputs are raw subscriptions (:mod:`.raw`: the CDR bytes read through numpy views, no
+per-message conversion of the pixels) and the outputs pre-serialized bytes.
+``segment_cpu_ms_mean`` in ``/diagnostics`` is the segmentation call's own CPU (thread time).
+
+Bad input never ends the node: bytes that do not decode as the message (truncated, a length
+beyond the buffer), a wrong encoding or size, truncated image data, a camera_info
 with an invalid K (zero, negative or NaN focal lengths) or size, no camera_info yet, a cloud with a
 bad field layout (no float32 x/y/z, a field beyond point_step), truncated or of the wrong size,
 or a segmentation error drops that message with one throttled warning (the count is in the line
@@ -68,7 +73,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 
-from . import msgs
+from . import msgs, raw
 from .msgs import MessageError
 from .qos import RELIABLE_QOS, SENSOR_QOS
 from .runtime import FivesixNode, Param, ParameterError, drop_bad_messages, run_node, warm_up_kernels
@@ -307,6 +312,7 @@ class SegmenterNode(FivesixNode):
         self.drops = Drops(self, self.p.log_throttle)
         self.rate = RateWindow()
         self.segment_ms: deque[float] = deque(maxlen=100)
+        self.segment_cpu_ms: deque[float] = deque(maxlen=100)  # the core call's own CPU (thread time)
         self.last_status = "waiting"
         self.last_points = 0
         self.last_stamp_ns = 0
@@ -324,7 +330,8 @@ class SegmenterNode(FivesixNode):
                                    lambda exc: self.drops.drop("error", f"{type(exc).__name__}: {exc}"))
         self._callbacks = [drop_bad_messages(self, topic, cb, self.p.log_throttle) for _, topic, cb in subs]
         warm_up_kernels(self, lambda: _warm_up_segmentation(self.config))  # before the first frame can come
-        self._subs = [self.create_subscription(cls, topic, cb, SENSOR_QOS)
+        # raw: the callbacks get the CDR bytes and read them through numpy views (nodes/raw.py)
+        self._subs = [self.create_subscription(cls, topic, cb, SENSOR_QOS, raw=True)
                       for (cls, topic, _), cb in zip(subs, self._callbacks)]
         self.create_timer(self.p.diagnostics_period, self.publish_diagnostics)
         self.get_logger().info(
@@ -333,10 +340,11 @@ class SegmenterNode(FivesixNode):
             f"{' and ' + self.out_mask if self.pub_mask else ''}")
 
     # ------------------------------------------------------------------ inputs
-    def on_info(self, msg: CameraInfo) -> None:
+    def on_info(self, data: bytes) -> None:
         from ..detection.config import DetectionError
         from ..detection.segmenter import PersonSegmenter
 
+        msg = raw.camera_info(data, self.topics.camera_info)
         intr = msgs.camera_info_to_intrinsics(msg, self.topics.camera_info)
         if intr == self.intrinsics:
             return
@@ -363,8 +371,9 @@ class SegmenterNode(FivesixNode):
             self.sync.reset()
             self._last_in = {stream: stamp}
 
-    def on_depth(self, msg: Image) -> None:
+    def on_depth(self, data: bytes) -> None:
         topic = self.topics.depth
+        msg = raw.image(data, topic)
         depth = msgs.image_to_array(msg, topic, encodings=("16UC1", "mono16"), shape=self._shape(topic))
         stamp = msgs.header_ns(msg)
         self._restarted("depth", stamp)
@@ -374,15 +383,17 @@ class SegmenterNode(FivesixNode):
         else:
             self._feed(0, stamp, item)
 
-    def on_colour(self, msg: Image) -> None:
+    def on_colour(self, data: bytes) -> None:
         topic = self.topics.color
+        msg = raw.image(data, topic)
         colour = msgs.image_to_array(msg, topic, encodings=("bgr8", "rgb8", "8UC3"), shape=self._shape(topic))
         stamp = msgs.header_ns(msg)
         self._restarted("colour", stamp)
         self._feed(1, stamp, colour)
 
-    def on_points(self, msg: PointCloud2) -> None:
+    def on_points(self, data: bytes) -> None:
         topic = self.topics.points
+        msg = raw.point_cloud(data, topic)
         xyz = msgs.cloud_to_xyz(msg, topic, shape=self._shape(topic))  # NaN pixels: no point, kept
         stamp = msgs.header_ns(msg)
         self._restarted("points", stamp)
@@ -397,7 +408,7 @@ class SegmenterNode(FivesixNode):
     # ------------------------------------------------------------------ the core call (worker thread)
     def _segment(self, job: tuple[Any, tuple[int, str, np.ndarray], np.ndarray | None, np.ndarray | None]) -> None:
         segmenter, (stamp, frame, depth), colour, points = job
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         try:
             r = segmenter.segment(depth, colour, points)
         except Exception as exc:  # noqa: BLE001 - a frame the core cannot handle is dropped, not fatal
@@ -405,9 +416,10 @@ class SegmenterNode(FivesixNode):
                                                   f"{type(exc).__name__}: {exc}")
             return
         self.segment_ms.append(1000.0 * (time.perf_counter() - t0))
-        self.pub_points.publish(msgs.xyz_to_cloud(r.points_cam, stamp, frame, self.out_points))
+        self.segment_cpu_ms.append(1000.0 * (time.thread_time() - c0))
+        self.pub_points.publish(raw.cloud_xyz(r.points_cam, stamp, frame, self.out_points))
         if self.pub_mask is not None:
-            self.pub_mask.publish(msgs.array_to_image(r.mask, "mono8", stamp, frame, self.out_mask))
+            self.pub_mask.publish(raw.image_bytes(r.mask, "mono8", stamp, frame, self.out_mask))
         self.rate.add()
         self.last_status, self.last_points, self.last_stamp_ns = r.status, len(r.points_cam), stamp
 
@@ -426,6 +438,7 @@ class SegmenterNode(FivesixNode):
             "segment_ms_median": float(np.median(ms)) if ms else math.nan,  # of the last 100 frames
             "segment_ms_mean": float(np.mean(ms)) if ms else math.nan,
             "segment_ms_max": float(np.max(ms)) if ms else math.nan,
+            "segment_cpu_ms_mean": float(np.mean(self.segment_cpu_ms)) if self.segment_cpu_ms else math.nan,
             "last_status": self.last_status, "last_points": self.last_points,
             "dropped_bad_messages": bad, "skipped_busy": self.worker.replaced, **dropped,
             "camera_info": self.intrinsics is not None,

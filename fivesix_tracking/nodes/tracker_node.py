@@ -32,7 +32,10 @@ orientation); it is never dropped (the array always has nine poses) nor frozen a
      "missing_joints": ["left_wrist"], "present": {"chest": true, ...},
      "latency_ms": .., "processing_ms": .., "points": N, "profile": "seed",
      "prediction_margin_m": .., "envelope_radius_m": .., "envelope_radius_predicted_m": ..,
-     "envelope_fallback": true, "envelope_horizon_s": 0.3}
+     "envelope_fallback": true, "envelope_horizon_s": 0.3, "rate_hz": 29.8, "skipped_busy": 0}
+
+(``rate_hz``: frames tracked per second over the last 5 s, the effective rate; ``skipped_busy``:
+clouds dropped so far because a newer one was waiting: load shedding, see below)
 
 (the envelope keys: below).
 
@@ -97,7 +100,11 @@ the latency, so an arm is mostly re-added: an ADD of a known id replaces it), ``
 ``REMOVE`` when the limb goes missing (or its reach sphere comes back to a bone) or the person
 is lost; a per-shape object keeps an articulated arm exact.
 
-Bad input never ends the node: a cloud with a bad field layout (no float32 x/y/z, a field beyond
+The cloud comes in raw (:mod:`.raw`) and the joints and marker arrays go out pre-serialized
+(:mod:`.envelope_markers`: the arrays' layout serialized once, a frame writes its numbers into it);
+``step_cpu_ms_mean`` in ``/diagnostics`` is the tracker step's own CPU (thread time).
+
+Bad input never ends the node: bytes that do not decode as a PointCloud2, a cloud with a bad field layout (no float32 x/y/z, a field beyond
 point_step), truncated data, in a frame other than ``workcell_frame`` (an empty frame_id is taken
 as it) or stamped not after the previous one is dropped with one throttled warning and counted
 (``dropped_bad_messages``, ``out_of_order`` in ``/diagnostics``). NaN or inf points are left out
@@ -149,7 +156,8 @@ from ..joints import JOINT_INDEX, JOINT_NAMES, N_JOINTS, TRACKED_JOINTS
 from ..tracker.envelope import (ARMS, MISSING, Capsule, EnvelopeConfig, envelopes, inflate_cylinder, mean_radius,
                                 prediction_margin)
 from ..tracker.shapes import ARM_BONES
-from . import msgs
+from . import msgs, raw
+from .envelope_markers import EnvelopeMarkers
 from .qos import RELIABLE_QOS
 from ..warm_up import warm_up_tracker
 from .runtime import FivesixNode, Param, ParameterError, drop_bad_messages, run_node, warm_up_kernels
@@ -453,6 +461,10 @@ class TrackerNode(FivesixNode):
                                        body_margin=p.envelope_body_margin, hand_length=p.envelope_hand_length,
                                        missing=p.envelope_missing)
 
+        # the marker arrays serialized from templates (envelope_markers.py): no Marker objects a frame
+        self.markers = EnvelopeMarkers(self.frame, p.joint_radius)
+        self.markers_predicted = EnvelopeMarkers(self.frame, p.joint_radius, suffix="_predicted",
+                                                 rgba=msgs.RGBA_PREDICTED)
         self.pub_joints = self.create_publisher(PoseArray, JOINTS_TOPIC, RELIABLE_QOS)
         self.pub_cyl = self.create_publisher(MarkerArray, CYLINDERS_TOPIC, RELIABLE_QOS)
         self.pub_pred = self.create_publisher(MarkerArray, PREDICTED_TOPIC, RELIABLE_QOS)
@@ -476,6 +488,7 @@ class TrackerNode(FivesixNode):
         self.rate = RateWindow()
         self.window_latency: list[float] = []  # since the last diagnostics
         self.window_processing: list[float] = []
+        self.window_step_cpu: list[float] = []  # the tracker step's own CPU (thread time), ms
         self.out_of_order = 0
         self.track_errors = 0
         self.nonfinite_points = 0  # points left out of the clouds: NaN or inf
@@ -483,7 +496,7 @@ class TrackerNode(FivesixNode):
         self.worker = LatestWorker(self._track, "track", self._track_failed)
 
         self.callback = drop_bad_messages(self, IN_TOPIC, self.on_cloud, p.log_throttle)
-        self.create_subscription(PointCloud2, IN_TOPIC, self.callback, RELIABLE_QOS)
+        self.create_subscription(PointCloud2, IN_TOPIC, self.callback, RELIABLE_QOS, raw=True)  # CDR: nodes/raw.py
         self.create_timer(min(0.1, p.person_timeout / 4), self.check_person)
         self.create_timer(p.diagnostics_period, self.publish_diagnostics)
         self.get_logger().info(
@@ -497,7 +510,8 @@ class TrackerNode(FivesixNode):
 
 
     # ------------------------------------------------------------------ per cloud
-    def on_cloud(self, msg: PointCloud2) -> None:
+    def on_cloud(self, data: bytes) -> None:
+        msg = raw.point_cloud(data, IN_TOPIC)
         cloud, nonfinite = msgs.cloud_to_points(msg, IN_TOPIC, frame_id=self.frame)
         stamp = msgs.header_ns(msg)
         if nonfinite:
@@ -532,14 +546,16 @@ class TrackerNode(FivesixNode):
                                 throttle_duration_sec=self.p.log_throttle or None)
 
     def _track_locked(self, stamp: int, cloud: np.ndarray, t0: float) -> None:
+        c0 = time.thread_time()
         r = self.tracker.step(cloud, stamp)
+        step_cpu_ms = 1000.0 * (time.thread_time() - c0)
         person = len(cloud) >= self.p.min_person_points
         joints = r.joints if person else np.full((N_JOINTS, 3), np.nan)
         present = r.present if person else np.zeros(N_JOINTS, dtype=bool)
         self.person = person
         frame = self.frame
 
-        self.pub_joints.publish(msgs.joints_to_pose_array(joints, stamp, frame, JOINTS_TOPIC))
+        self.pub_joints.publish(raw.pose_array(joints, stamp, frame, JOINTS_TOPIC))
         latency_s = (self.now_ns() - stamp) / 1e9
         if not 0 <= latency_s <= self.p.max_latency:
             self.get_logger().warning(
@@ -552,11 +568,10 @@ class TrackerNode(FivesixNode):
         current, predicted = (env.current, env.predicted) if person else ((), ())
         margin = prediction_margin(self.p.max_speed, env.horizon_s, latency_s)
         pred_joints = joints if r.predicted is None or not person else np.asarray(r.predicted, dtype=float)
-        self.pub_cyl.publish(result_markers(current, joints, present, r.shapes.torso, r.shapes.head, person, stamp,
-                                            frame, joint_radius=self.p.joint_radius, topic=CYLINDERS_TOPIC))
-        self.pub_pred.publish(result_markers(predicted, pred_joints, present, r.shapes.torso, r.shapes.head, person,
-                                             stamp, frame, joint_radius=self.p.joint_radius, body_margin=margin,
-                                             suffix="_predicted", rgba=msgs.RGBA_PREDICTED, topic=PREDICTED_TOPIC))
+        self.pub_cyl.publish(self.markers.serialize(current, joints, present, r.shapes.torso, r.shapes.head, person,
+                                                    stamp))
+        self.pub_pred.publish(self.markers_predicted.serialize(predicted, pred_joints, present, r.shapes.torso,
+                                                               r.shapes.head, person, stamp, body_margin=margin))
         if self.pub_collision is not None:
             self._publish_collision(collision_shapes(current, r.shapes.torso, r.shapes.head) if person else [], stamp)
         processing_ms = 1000.0 * (time.perf_counter() - t0)
@@ -570,6 +585,7 @@ class TrackerNode(FivesixNode):
             "envelope_radius_m": round(mean_radius(current), 4),
             "envelope_radius_predicted_m": round(mean_radius(predicted), 4),
             "envelope_fallback": bool(env.fallback), "envelope_horizon_s": round(float(env.horizon_s), 4),
+            "rate_hz": round(self.rate.rate(), 2), "skipped_busy": self.worker.replaced,
         }
         self.pub_status.publish(msgs.json_string(self.last))
         self.last_result = r
@@ -577,6 +593,7 @@ class TrackerNode(FivesixNode):
         self.rate.add()
         self.window_latency.append(latency_ms)
         self.window_processing.append(processing_ms)
+        self.window_step_cpu.append(step_cpu_ms)
 
     def _publish_collision(self, shapes: list[Shape], stamp: int) -> None:
         assert self.pub_collision is not None
@@ -611,10 +628,9 @@ class TrackerNode(FivesixNode):
         self.get_logger().warning(f"no fused cloud for {silent:.1f} s: person lost")
         nan = np.full((N_JOINTS, 3), np.nan)
         none = np.zeros(N_JOINTS, dtype=bool)
-        self.pub_joints.publish(msgs.joints_to_pose_array(nan, stamp, self.frame, JOINTS_TOPIC))
-        for pub, suffix, topic in ((self.pub_cyl, "", CYLINDERS_TOPIC), (self.pub_pred, "_predicted", PREDICTED_TOPIC)):
-            pub.publish(result_markers((), nan, none, None, None, False, stamp, self.frame,
-                                       joint_radius=self.p.joint_radius, suffix=suffix, topic=topic))
+        self.pub_joints.publish(raw.pose_array(nan, stamp, self.frame, JOINTS_TOPIC))
+        for pub, markers in ((self.pub_cyl, self.markers), (self.pub_pred, self.markers_predicted)):
+            pub.publish(markers.serialize((), nan, none, None, None, False, stamp))
         if self.pub_collision is not None:
             self._publish_collision([], stamp)
         self.last = {"node": NODE_NAME, "stamp_ns": stamp, "person": False, "event": "person_lost",
@@ -625,8 +641,8 @@ class TrackerNode(FivesixNode):
     # ------------------------------------------------------------------ diagnostics
     def publish_diagnostics(self) -> None:
         with self.lock:
-            lat, proc = self.window_latency, self.window_processing
-            self.window_latency, self.window_processing = [], []
+            lat, proc, step = self.window_latency, self.window_processing, self.window_step_cpu
+            self.window_latency, self.window_processing, self.window_step_cpu = [], [], []
         r = self.last_result
         stamp = self.last_stamp_ns or 0
         values = {
@@ -636,6 +652,7 @@ class TrackerNode(FivesixNode):
             "latency_ms_max": float(np.max(lat)) if lat else math.nan,
             "processing_ms_mean": float(np.mean(proc)) if proc else math.nan,
             "processing_ms_max": float(np.max(proc)) if proc else math.nan,
+            "step_cpu_ms_mean": float(np.mean(step)) if step else math.nan,
             "missing_joints": self.last.get("missing_joints", []),
             "dropped_bad_messages": self.callback.dropped[0], "out_of_order": self.out_of_order,
             "dropped_nonfinite_points": self.nonfinite_points,
