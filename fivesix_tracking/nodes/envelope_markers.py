@@ -14,6 +14,7 @@ from __future__ import annotations
 from typing import Any, Sequence
 
 import numpy as np
+from numba import njit
 
 from ..joints import JOINT_INDEX, N_JOINTS
 from ..tracker.envelope import ARMS, Capsule, inflate_cylinder
@@ -81,6 +82,23 @@ class EnvelopeMarkers:
                       "joints": 16 + np.arange(N_JOINTS), "torso": m - 2, "head": m - 1}
         self._bone_order = list(BONE_IDS)
         self._reach_order = list(REACH_IDS)
+        self._known = set(self._bone_order) | set(self._reach_order)
+        self._bone_rows = self._rows["bones"]
+        self._reach_rows = self._rows["reach"]
+        self._joint_rows = self._rows["joints"]
+        self._torso_row, self._head_row = self._rows["torso"], self._rows["head"]
+        # per frame: copies of the all-DELETE arrays, and scratch rows for the shapes shown
+        self._kind0 = np.zeros(m, np.int32)
+        self._action0 = np.full(m, DELETE, np.int32)
+        self._pose0 = np.tile(_IDENTITY_POSE, (m, 1))
+        self._zero3, self._zero4 = np.zeros((m, 3)), np.zeros((m, 4))
+        self._rows_ = np.zeros(m, np.intp)
+        self._kinds_ = np.zeros(m, np.int32)
+        self._ends_ = np.zeros((m, 2, 3))
+        self._radii_ = np.zeros(m)
+        self._colours_ = np.zeros((m, 4))
+        # compile (or load from numba's cache) the kernel now, not on the first frame
+        self.serialize((), np.zeros((N_JOINTS, 3)), np.ones(N_JOINTS, bool), None, None, True, 0)
 
     def serialize(self, capsules: Sequence[Capsule], joints: np.ndarray, present: np.ndarray, torso: Any, head: Any,
                   person: bool, stamp_ns: int, *, body_margin: float = 0.0) -> bytes:
@@ -90,90 +108,91 @@ class EnvelopeMarkers:
             KeyError: a capsule name that is neither a bone nor a reach sphere.
             ValueError: a stamp out of range.
         """
-        m = len(self.template)
-        kind = np.zeros(m, np.int32)
-        action = np.full(m, DELETE, np.int32)
-        pose = np.tile(_IDENTITY_POSE, (m, 1))
-        scale = np.zeros((m, 3))
-        color = np.zeros((m, 4))
         caps = {c.name: c for c in capsules} if person else {}
-        unknown = set(caps) - set(BONE_IDS) - set(REACH_IDS)
-        if unknown:
+        if len(caps) > len(self._bone_order) + len(self._reach_order) or not caps.keys() <= self._known:
+            unknown = set(caps) - self._known
             raise KeyError(f"no marker id for envelope capsule(s) {sorted(unknown)}")
-
-        cyl_rows, cyl_a, cyl_b, cyl_r = [], [], [], []
-        sph_rows, sph_c, sph_r, sph_rgba = [], [], [], []
-        rows = self._rows
+        # one row per shape that may be shown: (slot, kind, a, b, radius, colour); the kernel
+        # turns each into a marker or leaves the slot a DELETE (not finite, zero length or radius)
+        rows, kinds, ends, radii, colours = self._rows_, self._kinds_, self._ends_, self._radii_, self._colours_
+        n = 0
         for k, name in enumerate(self._bone_order):
             c = caps.get(name)
             if c is not None:
-                r3 = rows["bones"][k]
-                cyl_rows.append(r3[0])
-                cyl_a.append(c.a)
-                cyl_b.append(c.b)
-                cyl_r.append(c.radius)
-                sph_rows += [r3[1], r3[2]]
-                sph_c += [c.a, c.b]
-                sph_r += [c.radius, c.radius]
-                sph_rgba += [self.rgba, self.rgba]
+                r3 = self._bone_rows[k]
+                for slot, kind, p, q in ((r3[0], CYLINDER, c.a, c.b), (r3[1], SPHERE, c.a, c.a), (r3[2], SPHERE, c.b, c.b)):
+                    rows[n], kinds[n], radii[n] = slot, kind, c.radius
+                    ends[n, 0], ends[n, 1] = p, q
+                    colours[n] = self.rgba
+                    n += 1
         for k, name in enumerate(self._reach_order):
             c = caps.get(name)
             if c is not None:
-                sph_rows.append(rows["reach"][k])
-                sph_c.append(c.a)
-                sph_r.append(c.radius)
-                sph_rgba.append(self.faint)
+                rows[n], kinds[n], radii[n] = self._reach_rows[k], SPHERE, c.radius
+                ends[n, 0] = ends[n, 1] = c.a
+                colours[n] = self.faint
+                n += 1
         if person:
             j = np.asarray(joints, dtype=np.float64).reshape(N_JOINTS, 3)
-            shown = np.asarray(present, dtype=bool) & np.isfinite(j).all(axis=1)
-            idx = np.flatnonzero(shown)
-            sph_rows += rows["joints"][idx].tolist()
-            sph_c += list(j[idx])
-            sph_r += [self.joint_radius] * len(idx)
-            sph_rgba += [np.asarray(RGBA_JOINT)] * len(idx)
+            shown = np.flatnonzero(np.asarray(present, dtype=bool))
+            m = len(shown)
+            rows[n:n + m] = self._joint_rows[shown]
+            kinds[n:n + m] = SPHERE
+            radii[n:n + m] = self.joint_radius
+            ends[n:n + m, 0] = ends[n:n + m, 1] = j[shown]
+            colours[n:n + m] = RGBA_JOINT
+            n += m
+        pose, scale, color = self._pose0.copy(), self._zero3.copy(), self._zero4.copy()
+        kind, action = self._kind0.copy(), self._action0.copy()
         if person and torso is not None:
-            t = rows["torso"]
+            t = self._torso_row
             kind[t], action[t] = CUBE, ADD
-            pose[t, :3] = np.asarray(torso.centre, dtype=np.float64)
+            pose[t, :3] = torso.centre
             pose[t, 3:] = matrix_to_quat(np.asarray(torso.axes, dtype=np.float64).T)
             scale[t] = 2.0 * (np.asarray(torso.half_extents, dtype=np.float64) + body_margin)
             color[t] = RGBA_BODY
             a, b, r = inflate_cylinder(head.a, head.b, head.radius, body_margin)
-            cyl_rows.append(rows["head"])
-            cyl_a.append(a)
-            cyl_b.append(b)
-            cyl_r.append(r)
-        self._cylinders(kind, action, pose, scale, color, cyl_rows, cyl_a, cyl_b, cyl_r)
-        if sph_rows:
-            sr = np.asarray(sph_rows, dtype=np.intp)
-            c = np.asarray(sph_c, dtype=np.float64).reshape(-1, 3)
-            r = np.asarray(sph_r, dtype=np.float64)
-            ok = np.isfinite(c).all(axis=1) & (r > 0)
-            sr, c, r = sr[ok], c[ok], r[ok]
-            kind[sr], action[sr] = SPHERE, ADD
-            pose[sr, :3] = c
-            scale[sr] = (2.0 * r)[:, None]
-            color[sr] = np.asarray(sph_rgba, dtype=np.float64)[ok]
+            rows[n], kinds[n], radii[n] = self._head_row, CYLINDER, r
+            ends[n, 0], ends[n, 1] = a, b
+            colours[n] = RGBA_BODY
+            n += 1
+        _fill_markers(kind, action, pose, scale, color, rows[:n], kinds[:n], ends[:n], radii[:n], colours[:n])
         return self.template.fill(stamp_ns, kind, action, pose, scale, color)
 
-    def _cylinders(self, kind, action, pose, scale, color, rows, a, b, r) -> None:
-        """Fill the CYLINDER rows (DESIGN: pose at the midpoint, z along b - a, scale.x = scale.y =
-        2 r, scale.z = |b - a|); one with a non-finite cap, zero length or a radius <= 0 stays a
-        DELETE."""
-        if not rows:
-            return
-        rows = np.asarray(rows, dtype=np.intp)
-        a = np.asarray(a, dtype=np.float64).reshape(-1, 3)
-        b = np.asarray(b, dtype=np.float64).reshape(-1, 3)
-        r = np.asarray(r, dtype=np.float64)
-        d = b - a
-        length = np.sqrt(np.einsum("ij,ij->i", d, d))
-        ok = np.isfinite(a).all(axis=1) & np.isfinite(b).all(axis=1) & (length > 0) & (r > 0) & np.isfinite(r)
-        rows, a, b, r, d, length = rows[ok], a[ok], b[ok], r[ok], d[ok], length[ok]
-        kind[rows], action[rows] = CYLINDER, ADD
-        pose[rows, :3] = 0.5 * (a + b)
-        pose[rows, 3:] = axis_quaternions(d)
-        scale[rows, 0] = scale[rows, 1] = 2.0 * r
-        scale[rows, 2] = length
-        head = rows == self._rows["head"]
-        color[rows] = np.where(head[:, None], np.asarray(RGBA_BODY), self.rgba)
+
+@njit(cache=True)
+def _fill_markers(kind, action, pose, scale, color, rows, kinds, ends, radii, colours):  # pragma: no cover - numba
+    """The numbers of each CYLINDER (DESIGN: pose at the midpoint, z along b - a, scale.x =
+    scale.y = 2 r, scale.z = |b - a|) and SPHERE (at a, scale 2 r) row; a row with a non-finite
+    end or radius, a zero length or a radius <= 0 leaves its slot a DELETE."""
+    for i in range(len(rows)):
+        s = rows[i]
+        r = radii[i]
+        a0, a1, a2 = ends[i, 0, 0], ends[i, 0, 1], ends[i, 0, 2]
+        if not (np.isfinite(a0) and np.isfinite(a1) and np.isfinite(a2) and r > 0):
+            continue
+        if kinds[i] == SPHERE:
+            kind[s], action[s] = SPHERE, ADD
+            pose[s, 0], pose[s, 1], pose[s, 2] = a0, a1, a2
+            scale[s, 0] = scale[s, 1] = scale[s, 2] = 2.0 * r
+        else:
+            b0, b1, b2 = ends[i, 1, 0], ends[i, 1, 1], ends[i, 1, 2]
+            d0, d1, d2 = b0 - a0, b1 - a1, b2 - a2
+            length = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            if not (np.isfinite(length) and length > 0 and np.isfinite(r)):
+                continue
+            kind[s], action[s] = CYLINDER, ADD
+            pose[s, 0], pose[s, 1], pose[s, 2] = 0.5 * (a0 + b0), 0.5 * (a1 + b1), 0.5 * (a2 + b2)
+            # msgs.axis_quaternion: the shortest rotation taking +Z onto d
+            if length >= 1e-12:
+                ux, uy, uz = d0 / length, d1 / length, d2 / length
+                if uz < -1.0 + 1e-12:
+                    pose[s, 3], pose[s, 4], pose[s, 5], pose[s, 6] = 1.0, 0.0, 0.0, 0.0
+                else:
+                    qx, qy, qw = -uy, ux, 1.0 + uz
+                    qn = np.sqrt(qx * qx + qy * qy + qw * qw)
+                    pose[s, 3], pose[s, 4], pose[s, 5], pose[s, 6] = qx / qn, qy / qn, 0.0, qw / qn
+            scale[s, 0] = scale[s, 1] = 2.0 * r
+            scale[s, 2] = length
+        for k in range(4):
+            color[s, k] = colours[i, k]
