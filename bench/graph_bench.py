@@ -2,6 +2,21 @@
 
     .venv/bin/python bench/graph_bench.py [--seconds 20] [--rate 1.0] [--warmup 3] [--json]
                                           [--subject 1 --action 2] [--slop 0.03 --timeout 0.033]
+                                          [--profile seed|default|both|shipped] [--single-process]
+                                          [--player-max-lag S]
+
+``--profile both`` (the default) runs the graph twice, the tracker's ``seed`` then ``default``
+profile, and prints ``{"profiles": {"seed": {...}, "default": {...}}}``; one profile prints its
+run's object. ``--single-process`` launches with ``fivesix launch --single-process`` (the whole
+graph's CPU is then the launcher's: ``graph_cpu_cores``, per node only the nodes' own counters).
+``end_to_end`` gives the player's own lag apart from the graph's: ``player_lag_ms`` is how late
+the probed camera's depth images arrive against their schedule (a starved player falls behind
+and every later stage inherits it), ``graph_latency_ms`` the joints' receipt minus the receipt
+of the depth image of the same frame (the graph's own latency); ``latency_ms`` is both.
+Per stage, ``core_cpu_ms`` is the node's core call's own CPU (``/diagnostics``:
+``segment_cpu_ms_mean``, ``fuse_cpu_ms_mean``, ``step_cpu_ms_mean``, thread time) and
+``node_over_core`` the node's CPU per output over it (the process's fixed costs, DDS threads and
+the executor, included: at a starved rate they weigh more per output).
 
 A 30 Hz sequence is rendered once without points (the segmenters' default, ``use_points``
 false, reads depth + colour only) and cached under ``.cache/bench/`` (``fivesix synth --fps 30
