@@ -653,9 +653,17 @@ def _jsonable(x):
 def json_string(obj: dict) -> String:
     """``std_msgs/String`` holding ``obj`` as one line of strict JSON (NaN and inf become null,
     numpy scalars and arrays plain numbers and lists)."""
+    return String(data=json_text(obj))
+
+
+def json_text(obj: dict) -> str:
+    """``obj`` as one line of strict JSON, as :func:`json_string` publishes it (its keys strings)."""
     import json
 
-    return String(data=json.dumps(_jsonable(obj), allow_nan=False, separators=(",", ":")))
+    try:  # plain Python values (the status of every frame): no walk over the object first
+        return json.dumps(obj, allow_nan=False, separators=(",", ":"))
+    except (TypeError, ValueError):  # numpy values, NaN or inf: converted
+        return json.dumps(_jsonable(obj), allow_nan=False, separators=(",", ":"))
 
 
 def string_json(msg: String, topic: str = "?") -> dict:

@@ -34,6 +34,9 @@ class CdrError(ValueError):
 
 _FMT = {"u8": "B", "i8": "b", "bool": "?", "u16": "H", "i16": "h", "u32": "I", "i32": "i",
         "u64": "Q", "i64": "q", "f32": "f", "f64": "d"}
+#: (little-endian, big-endian) struct of each primitive kind, compiled once
+_STRUCT = {k: (struct.Struct("<" + f), struct.Struct(">" + f)) for k, f in _FMT.items()}
+_U32_LE = _STRUCT["u32"][0]
 
 
 class CdrReader:
@@ -80,11 +83,12 @@ class CdrReader:
         Raises:
             CdrError: the buffer ends first.
         """
-        fmt = _FMT[kind]
-        size = struct.calcsize(fmt)
-        self.align(size)
-        self._need(size, field)
-        (v,) = struct.unpack_from(self._e + fmt, self.buf, self.pos)
+        st = _STRUCT[kind][0 if self.little else 1]
+        size = st.size
+        self.pos += -(self.pos - HEADER_LEN) % size
+        if self.pos + size > self.end:
+            self._need(size, field)
+        (v,) = st.unpack_from(self.buf, self.pos)
         self.pos += size
         return v
 
@@ -93,7 +97,7 @@ class CdrReader:
         self.pos += -(self.pos - HEADER_LEN) % 4
         if self.pos + 4 > self.end:
             self._need(4, field)
-        (v,) = struct.unpack_from(self._e + "I", self.buf, self.pos)
+        (v,) = (_U32_LE if self.little else _STRUCT["u32"][1]).unpack_from(self.buf, self.pos)
         self.pos += 4
         return v
 
@@ -189,13 +193,16 @@ class CdrWriter:
 
     def prim(self, kind: str, value: Any) -> None:
         """One primitive, ``kind`` as :meth:`CdrReader.prim`."""
-        fmt = _FMT[kind]
-        self.align(struct.calcsize(fmt))
-        self.buf += struct.pack("<" + fmt, value)
+        st = _STRUCT[kind][0]
+        self.align(st.size)
+        self.buf += st.pack(value)
 
     def u32(self, value: int) -> None:
         """A uint32."""
-        self.prim("u32", value)
+        pad = -(self.base + len(self.buf) - HEADER_LEN) % 4
+        if pad:
+            self.buf += b"\x00" * pad
+        self.buf += _U32_LE.pack(value)
 
     def u8(self, value: int) -> None:
         """A uint8 (a bool as 0/1)."""
