@@ -4,6 +4,9 @@ Modules:
 
 * :mod:`.msgs` - the only place converting numpy <-> rclpy messages (images, camera_info,
   clouds, stamps, ground truth); bad input raises :class:`~.msgs.MessageError` naming the topic;
+* :mod:`.raw` - the hot message path: raw (CDR) subscriptions read through numpy views
+  (:mod:`fivesix_tracking.wire`), pre-serialized clouds, images and joints for ``publish(bytes)``;
+  :mod:`.envelope_markers` - the tracker's marker arrays from a serialized template;
 * :mod:`.qos` - sensor-data QoS for ``/kinect2_*/sd/*``, reliable for our outputs;
 * :mod:`.runtime` - process set-up and the entry helper :func:`~.runtime.run_node`, the node
   base :class:`~.runtime.FivesixNode`, typed parameters :class:`~.runtime.Param`;
