@@ -178,7 +178,11 @@ def main(argv: list[str] | None = None) -> int:
         out["stages"]["fusion"] = _stage(cpu["fusion"], fused, sum(fl) / max(len(fl), 1))
         tracked = tracker.rate.count - counts0["tracked"]
         tl = tracker.window_step_cpu[-tracked:] if tracked else []
-        out["stages"]["tracker"] = _stage(cpu["tracker"], tracked, sum(tl) / max(len(tl), 1))
+        out["stages"]["tracker"] = st = _stage(cpu["tracker"], tracked, sum(tl) / max(len(tl), 1))
+        el = getattr(tracker, "window_envelope_cpu", [])[-tracked:] if tracked else []
+        if el:  # the envelope geometry is core code too (tracker/envelope.py): the ratio with it
+            st["envelope_cpu_ms"] = round(sum(el) / len(el), 2)
+            st["node_over_step_and_envelope"] = round(st["cpu_ms_per_output"] / (st["core_cpu_ms"] + st["envelope_cpu_ms"]), 2)
         print(json.dumps(out, indent=1))
         if prof is not None:
             s = io.StringIO()

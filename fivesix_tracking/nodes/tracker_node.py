@@ -102,7 +102,8 @@ is lost; a per-shape object keeps an articulated arm exact.
 
 The cloud comes in raw (:mod:`.raw`) and the joints and marker arrays go out pre-serialized
 (:mod:`.envelope_markers`: the arrays' layout serialized once, a frame writes its numbers into it);
-``step_cpu_ms_mean`` in ``/diagnostics`` is the tracker step's own CPU (thread time).
+``step_cpu_ms_mean`` in ``/diagnostics`` is the tracker step's own CPU (thread time),
+``envelope_cpu_ms_mean`` the envelope geometry's.
 
 Bad input never ends the node: bytes that do not decode as a PointCloud2, a cloud with a bad field layout (no float32 x/y/z, a field beyond
 point_step), truncated data, in a frame other than ``workcell_frame`` (an empty frame_id is taken
@@ -489,6 +490,7 @@ class TrackerNode(FivesixNode):
         self.window_latency: list[float] = []  # since the last diagnostics
         self.window_processing: list[float] = []
         self.window_step_cpu: list[float] = []  # the tracker step's own CPU (thread time), ms
+        self.window_envelope_cpu: list[float] = []  # the envelope geometry's (tracker/envelope.py), ms
         self.out_of_order = 0
         self.track_errors = 0
         self.nonfinite_points = 0  # points left out of the clouds: NaN or inf
@@ -564,7 +566,9 @@ class TrackerNode(FivesixNode):
                 "use_sim_time?); the envelope uses "
                 f"{min(max(latency_s, 0.0), self.p.max_latency):g} s", throttle_duration_sec=self.p.log_throttle or None)
             latency_s = min(max(latency_s, 0.0), self.p.max_latency)
+        c1 = time.thread_time()
         env = envelopes(r, latency_s, self.p.prediction_horizon, self.envelope)
+        envelope_cpu_ms = 1000.0 * (time.thread_time() - c1)
         current, predicted = (env.current, env.predicted) if person else ((), ())
         margin = prediction_margin(self.p.max_speed, env.horizon_s, latency_s)
         pred_joints = joints if r.predicted is None or not person else np.asarray(r.predicted, dtype=float)
@@ -594,6 +598,7 @@ class TrackerNode(FivesixNode):
         self.window_latency.append(latency_ms)
         self.window_processing.append(processing_ms)
         self.window_step_cpu.append(step_cpu_ms)
+        self.window_envelope_cpu.append(envelope_cpu_ms)
 
     def _publish_collision(self, shapes: list[Shape], stamp: int) -> None:
         assert self.pub_collision is not None
@@ -641,8 +646,9 @@ class TrackerNode(FivesixNode):
     # ------------------------------------------------------------------ diagnostics
     def publish_diagnostics(self) -> None:
         with self.lock:
-            lat, proc, step = self.window_latency, self.window_processing, self.window_step_cpu
-            self.window_latency, self.window_processing, self.window_step_cpu = [], [], []
+            lat, proc, step, env = (self.window_latency, self.window_processing, self.window_step_cpu,
+                                    self.window_envelope_cpu)
+            self.window_latency, self.window_processing, self.window_step_cpu, self.window_envelope_cpu = [], [], [], []
         r = self.last_result
         stamp = self.last_stamp_ns or 0
         values = {
@@ -653,6 +659,7 @@ class TrackerNode(FivesixNode):
             "processing_ms_mean": float(np.mean(proc)) if proc else math.nan,
             "processing_ms_max": float(np.max(proc)) if proc else math.nan,
             "step_cpu_ms_mean": float(np.mean(step)) if step else math.nan,
+            "envelope_cpu_ms_mean": float(np.mean(env)) if env else math.nan,
             "missing_joints": self.last.get("missing_joints", []),
             "dropped_bad_messages": self.callback.dropped[0], "out_of_order": self.out_of_order,
             "dropped_nonfinite_points": self.nonfinite_points,
