@@ -54,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
     from fivesix_tracking.camera import Intrinsics
     from fivesix_tracking.nodes import msgs, raw
     from fivesix_tracking.nodes.envelope_markers import EnvelopeMarkers
-    from fivesix_tracking.nodes.tracker_node import result_markers
+    from fivesix_tracking.nodes.markers import result_markers
     from fivesix_tracking.tracker.envelope import Capsule
     from fivesix_tracking.tracker.shapes import Box, Cylinder
 

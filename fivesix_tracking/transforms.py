@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Sequence
+
 import numpy as np
 
 
@@ -40,7 +42,28 @@ def matrix_to_quat(R: np.ndarray) -> np.ndarray:
     return q if q[3] >= 0 else -q
 
 
+def axis_quaternion(axis: Sequence[float]) -> tuple[float, float, float, float]:
+    """Quaternion (x, y, z, w) of the shortest rotation taking +Z onto ``axis`` (any length > 0;
+    a zero or non-finite axis gives the identity)."""
+    a = np.asarray(axis, dtype=np.float64).reshape(3)
+    n = float(np.linalg.norm(a))
+    if not np.isfinite(n) or n < 1e-12:
+        return (0.0, 0.0, 0.0, 1.0)
+    ax, ay, az = a / n
+    if az < -1.0 + 1e-12:  # opposite to +Z: half a turn about X
+        return (1.0, 0.0, 0.0, 0.0)
+    q = np.array([-ay, ax, 0.0, 1.0 + az])  # (z x a, 1 + z.a), normalised
+    q /= np.linalg.norm(q)
+    return tuple(float(x) for x in q)  # type: ignore[return-value]
+
+
+def matrix_quaternion(rotation: np.ndarray) -> tuple[float, float, float, float]:
+    """Quaternion (x, y, z, w) of a 3x3 rotation matrix."""
+    return tuple(float(x) for x in matrix_to_quat(np.asarray(rotation, dtype=np.float64)))  # type: ignore[return-value]
+
+
 def homogeneous(R: np.ndarray, t) -> np.ndarray:
+    """The 4x4 transform of rotation ``R`` (3, 3) and translation ``t`` (3,)."""
     T = np.eye(4)
     T[:3, :3] = R
     T[:3, 3] = t
@@ -53,6 +76,7 @@ def from_translation_quat(t, q) -> np.ndarray:
 
 
 def invert(T: np.ndarray) -> np.ndarray:
+    """The inverse of a rigid 4x4 transform."""
     R = T[:3, :3]
     return homogeneous(R.T, -R.T @ T[:3, 3])
 
@@ -63,6 +87,7 @@ def apply(T: np.ndarray, pts: np.ndarray) -> np.ndarray:
 
 
 def axis_angle(axis, angle: float) -> np.ndarray:
+    """The 3x3 rotation by ``angle`` (rad) about ``axis`` (any length > 0; Rodrigues)."""
     a = np.asarray(axis, dtype=np.float64)
     a = a / np.linalg.norm(a)
     K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])

@@ -1,5 +1,5 @@
 """nodes/envelope_markers.py and wire/templates.py: the templated marker arrays and pose arrays,
-deserialized by rclpy, equal what the rclpy-object path (``tracker_node.result_markers``,
+deserialized by rclpy, equal what the rclpy-object path (``markers.result_markers``,
 ``msgs.joints_to_pose_array``) builds, marker by marker and field by field."""
 
 from __future__ import annotations
@@ -15,10 +15,10 @@ from visualization_msgs.msg import MarkerArray
 from fivesix_tracking.joints import N_JOINTS
 from fivesix_tracking.nodes import msgs
 from fivesix_tracking.nodes.envelope_markers import BONE_IDS, REACH_IDS, EnvelopeMarkers, axis_quaternions
-from fivesix_tracking.nodes.tracker_node import result_markers
+from fivesix_tracking.nodes.markers import RGBA_PREDICTED, result_markers
 from fivesix_tracking.tracker.envelope import Capsule
 from fivesix_tracking.tracker.shapes import Box, Cylinder
-from fivesix_tracking.transforms import quat_to_matrix
+from fivesix_tracking.transforms import axis_quaternion, quat_to_matrix
 from fivesix_tracking.wire.templates import build_pose_array
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning:lark.*")
@@ -75,7 +75,7 @@ def _assert_same(got: MarkerArray, want: MarkerArray) -> None:
        frame=st.sampled_from(["workcell", "w", "", "a_frame_of_odd_length"]), margin=st.floats(0, 0.5))
 def test_templated_markers_equal_result_markers(seed, names, person, predicted, bad, frame, margin):
     caps, joints, present, torso, head = _scene(seed, names, bad)
-    kw = dict(suffix="_predicted", rgba=msgs.RGBA_PREDICTED) if predicted else {}
+    kw = dict(suffix="_predicted", rgba=RGBA_PREDICTED) if predicted else {}
     want = result_markers(caps, joints, present, torso, head, person, STAMP, frame, joint_radius=0.04,
                           body_margin=margin, **kw)
     fast = EnvelopeMarkers(frame, 0.04, **kw)
@@ -96,7 +96,7 @@ def test_templated_markers_without_torso_and_unknown_capsules():
 def test_axis_quaternions_match_the_scalar_one():
     rng = np.random.default_rng(3)
     axes = np.vstack([rng.normal(size=(50, 3)), [[0, 0, 1], [0, 0, -1], [0, 0, 0], [np.nan, 0, 1], [0, 0, -2]]])
-    want = np.array([msgs.axis_quaternion(a) for a in axes])
+    want = np.array([axis_quaternion(a) for a in axes])
     np.testing.assert_allclose(axis_quaternions(axes), want, rtol=1e-12, atol=1e-15)
 
 

@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 from numba import njit
 
-from .colour import close, erode, keep_components, open_
+from .masks import close, erode, keep_components, open_
 from .config import BackgroundConfig, DetectionError
 from .region_growing import check_depth, grow_region
 
@@ -146,6 +146,7 @@ class BackgroundModel:
 
     @property
     def ready(self) -> bool:
+        """Whether the background model is learnt (or set) and frames can be segmented."""
         return self.background is not None
 
     def set(self, empty_depth: np.ndarray) -> None:
@@ -169,6 +170,7 @@ class BackgroundModel:
         return self.ready
 
     def reset(self) -> None:
+        """Forget the model and the frames it was being learnt from."""
         self._frames = []
         self.background = None
 

@@ -1,12 +1,12 @@
 """The tracker's marker arrays serialized straight from numbers (issue 14: no per-marker Python
 objects on the hot path).
 
-:class:`EnvelopeMarkers` gives exactly what ``tracker_node.result_markers`` builds (the same
+:class:`EnvelopeMarkers` gives exactly what :func:`.markers.result_markers` builds (the same
 ``(ns, id)`` slots in the same order, each an ADD or a DELETE, DESIGN's cylinder convention),
 but as CDR bytes for ``Publisher.publish``: the layout is serialized once
 (:class:`~fivesix_tracking.wire.templates.MarkerArrayTemplate`) and a frame computes its
 27 markers' poses, scales and colours as arrays. ``test/test_envelope_markers.py`` checks it
-against ``result_markers`` through rclpy's deserializer. No rclpy import here.
+against ``result_markers`` through rclpy's deserializer.
 """
 
 from __future__ import annotations
@@ -16,21 +16,14 @@ from typing import Any, Sequence
 import numpy as np
 from numba import njit
 
-from ..joints import JOINT_INDEX, N_JOINTS
-from ..tracker.envelope import ARMS, Capsule, inflate_cylinder
-from ..tracker.shapes import ARM_BONES
+from ..joints import N_JOINTS
+from ..tracker.envelope import Capsule, inflate_cylinder
 from ..transforms import matrix_to_quat
 from ..wire.templates import ADD, CUBE, CYLINDER, DELETE, SPHERE, MarkerArrayTemplate
+from .markers import (BONE_IDS, HEAD_ID, NS_BODY, NS_CYLINDERS, NS_ENDS, NS_JOINTS, NS_REACH, REACH_IDS, RGBA_BODY,
+                      RGBA_CURRENT, RGBA_JOINT, TORSO_ID)
 
-#: the namespaces and ids of ``tracker_node`` (its module docstring)
-NS_CYLINDERS, NS_ENDS, NS_REACH, NS_JOINTS, NS_BODY = "arm_cylinders", "arm_cylinder_ends", "arm_reach", "joints", "body"
-TORSO_ID, HEAD_ID = JOINT_INDEX["chest"], JOINT_INDEX["head"]
-BONE_IDS = {name: child for name, _, child in ARM_BONES}
-REACH_IDS = {**{f"{side}_arm_reach": e for side, _, e, _, _, _ in ARMS},
-             **{f"{side}_forearm_reach": w for side, _, _, w, _, _ in ARMS}}
-RGBA_CURRENT = (0.1, 0.8, 0.2, 0.6)
-RGBA_JOINT = (0.9, 0.9, 0.1, 0.9)
-RGBA_BODY = (0.2, 0.4, 0.9, 0.4)
+# the namespaces, ids and colours are markers.py's (result_markers), so the two cannot drift apart
 _IDENTITY_POSE = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
 
 
@@ -48,7 +41,7 @@ def marker_slots(suffix: str = "") -> list[tuple[str, int]]:
 def axis_quaternions(axes: np.ndarray) -> np.ndarray:
     """(N, 4) quaternions x y z w of the shortest rotations taking +Z onto each row of ``axes``
     (N, 3); a zero or non-finite axis gives the identity, one opposite to +Z half a turn about X
-    (``msgs.axis_quaternion``, vectorised)."""
+    (``transforms.axis_quaternion``, vectorised)."""
     a = np.asarray(axes, dtype=np.float64).reshape(-1, 3)
     n = np.sqrt(np.einsum("ij,ij->i", a, a))
     ok = np.isfinite(n) & (n >= 1e-12)
@@ -183,7 +176,7 @@ def _fill_markers(kind, action, pose, scale, color, rows, kinds, ends, radii, co
                 continue
             kind[s], action[s] = CYLINDER, ADD
             pose[s, 0], pose[s, 1], pose[s, 2] = 0.5 * (a0 + b0), 0.5 * (a1 + b1), 0.5 * (a2 + b2)
-            # msgs.axis_quaternion: the shortest rotation taking +Z onto d
+            # transforms.axis_quaternion: the shortest rotation taking +Z onto d
             if length >= 1e-12:
                 ux, uy, uz = d0 / length, d1 / length, d2 / length
                 if uz < -1.0 + 1e-12:

@@ -41,15 +41,15 @@ and on a change ``{"node": "fusion", "event": "camera_stale" | "camera_back", "c
 The clouds come in raw (:mod:`.raw`: CDR bytes read through numpy views) and the fused cloud
 goes out pre-serialized; ``fuse_cpu_ms_mean`` in ``/diagnostics`` is the fusion call's own CPU.
 
-Bad input never ends the node. Bytes that do not decode as a PointCloud2, a cloud with a bad field layout (no float32 x/y/z, a field beyond
-point_step), truncated data, or in a frame other than its camera's ``<base_name>_ir_optical_frame``
-(fused with that camera's extrinsics its points would land in the wrong place; an empty frame_id
-is taken as the camera's) is dropped with one throttled warning and counted
-(``dropped_bad_messages`` in ``/diagnostics``, per camera and in the summary); its camera counts as
-not heard. NaN or inf points are left out of their cloud, which is fused without them
-(``nonfinite_points`` per camera, ``dropped_nonfinite_points`` in the summary, a throttled
-warning). An empty cloud is valid: that camera sees nobody, and it is fused as zero points (the
-set names it among its ``cameras``).
+Bad input never ends the node. Bytes that do not decode as a PointCloud2, a cloud with a bad field
+layout (no float32 x/y/z, a field beyond point_step), truncated data, or in a frame other than its
+camera's ``<base_name>_ir_optical_frame`` (fused with that camera's extrinsics its points would
+land in the wrong place; an empty frame_id is taken as the camera's) is dropped with one throttled
+warning and counted (``dropped_bad_messages`` in ``/diagnostics``, per camera and in the summary);
+its camera counts as not heard. NaN or inf points are left out of their cloud, which is fused
+without them (``nonfinite_points`` per camera, ``dropped_nonfinite_points`` in the summary, a
+throttled warning). An empty cloud is valid: that camera sees nobody, and it is fused as zero
+points (the set names it among its ``cameras``).
 
 Sets are fused in a worker thread, in stamp order: a set emitted while the previous one is
 still being fused replaces the one waiting (``skipped_busy``), so an overloaded machine skips
@@ -79,11 +79,13 @@ from std_msgs.msg import String
 
 from ..fusion import CloudFusion, FusionConfig, FusionError
 from ..set_assembler import SetAssembler
+from ..set_fusion import SetFusion
+from ..stamp_restart import StampRestart
 from . import msgs, raw
 from .qos import RELIABLE_QOS
 from ..warm_up import warm_up_fusion
-from .runtime import FivesixNode, Param, ParameterError, drop_bad_messages, run_node, warm_up_kernels
-from .segmenter_node import RESTART_NS, reject_unknown_parameters
+from .runtime import (FivesixNode, Param, ParameterError, drop_bad_messages, reject_unknown_parameters, run_node,
+                      warm_up_kernels)
 from .workers import LatestWorker, RateWindow
 
 NODE_NAME = "fusion"
@@ -149,6 +151,8 @@ class FusionNode(FivesixNode):
             key, _, what = str(exc).partition(": ")
             raise ParameterError(f"parameter '{key.removeprefix('fusion.')}': {what}" if what else str(exc)) from None
         self.order = [c.name for c in self.cameras]
+        self.set_fusion = SetFusion(self.fusion, self.order)
+        self.restart = StampRestart()
         self.by_name = {c.name: c for c in self.cameras}
         warm_up_kernels(self, lambda: warm_up_fusion(self.fusion))
         self.slop_ns = int(p.slop * NS_PER_S)
@@ -207,6 +211,14 @@ class FusionNode(FivesixNode):
             a.dropped_late = a.dropped_incomplete = 0
 
     def on_cloud(self, camera: str, topic: str, data: bytes) -> None:
+        """One camera's person cloud, its CDR bytes (a raw subscription): checked (decodes, frame, finite
+        points), noted for the camera's health and added to the open sets; the sets it completes are handed
+        to the fusion worker. A restart of the input (stamps going back) resets the sets.
+
+        Raises:
+            MessageError: bytes that do not decode, a cloud that cannot be read or is in another frame
+                (dropped by the caller).
+        """
         msg = raw.point_cloud(data, topic)
         xyz, nonfinite = msgs.cloud_to_points(msg, topic, frame_id=self.by_name[camera].frame_id)
         stamp = msgs.header_ns(msg)
@@ -220,9 +232,9 @@ class FusionNode(FivesixNode):
             self.first_cloud_at = now
         self.last_seen[camera] = now
         self.rates[camera].add(now)
-        if self.last_members_ns is not None and stamp < self.last_members_ns - RESTART_NS:
-            self.get_logger().info(f"{topic}: stamps went back {(self.last_members_ns - stamp) / 1e9:.1f} s "
-                                   "(the input restarted): sets reset")
+        back = self.restart.went_back(self.last_members_ns, stamp)
+        if back:
+            self.get_logger().info(f"{topic}: {StampRestart.text(back)}: sets reset")
             self.last_members_ns = None
             self.assembler = None
             self._rebuild()
@@ -241,8 +253,7 @@ class FusionNode(FivesixNode):
 
     def _publish_set(self, s: Any) -> None:
         """Hand an emitted set to the fusion worker (sets go out in stamp order, once)."""
-        got = s.messages()
-        members = {k: got[k] for k in self.order if k in got}  # the table's order: the offline pipeline's
+        members = self.set_fusion.members(s)  # the table's order: the offline pipeline's
         newest = max(st for st, _ in s.members.values())
         if self.last_members_ns is not None and newest <= self.last_members_ns:
             self.dropped_late += 1
@@ -253,10 +264,10 @@ class FusionNode(FivesixNode):
     def _fuse(self, job: tuple[int, dict[str, np.ndarray], list[str]]) -> None:
         """The core call and the outputs (worker thread)."""
         stamp, members, stale = job
-        t0, c0 = time.perf_counter(), time.thread_time()
-        fused = self.fusion.fuse(members)
-        self.fuse_ms.append(1000.0 * (time.perf_counter() - t0))
+        c0 = time.thread_time()
+        fused, seconds = self.set_fusion.fuse(members)
         self.fuse_cpu_ms.append(1000.0 * (time.thread_time() - c0))
+        self.fuse_ms.append(1000.0 * seconds)
         self.pub.publish(raw.cloud_xyz(fused.points, stamp, self.p.workcell_frame, OUT_TOPIC))
         self.sets.add()
         cams = [c for c in self.order if c in members]
@@ -274,14 +285,18 @@ class FusionNode(FivesixNode):
 
     # ------------------------------------------------------------------ camera health
     def stale(self) -> list[str]:
+        """The cameras fused without at the moment (silent for ``camera_timeout``), in table order."""
         return [c for c in self.order if c not in self.active]
 
     def state(self, camera: str) -> str:
+        """``camera``'s state: ``stale``, ``waiting`` (never heard) or ``ok``."""
         if camera not in self.active:
             return "stale"
         return "waiting" if self.last_seen[camera] is None else "ok"
 
     def check_cameras(self) -> None:
+        """Mark the cameras silent for more than ``camera_timeout`` stale (timer): they are fused without,
+        logged and reported on ``/fivesix/status``."""
         now = time.monotonic()
         if self.first_cloud_at is None:
             return  # nothing heard yet: every camera is waiting (the rig may still be starting)
@@ -307,6 +322,7 @@ class FusionNode(FivesixNode):
             "active_cameras": [c for c in self.order if c in self.active], "stale_cameras": self.stale()}))
 
     def publish_diagnostics(self) -> None:
+        """Publish one status per camera and the summary on ``/diagnostics`` (timer)."""
         now = time.monotonic()
         self._count_drops()
         statuses = []
@@ -341,6 +357,7 @@ class FusionNode(FivesixNode):
         self.pub_diag.publish(msgs.diagnostic_array(statuses, self.last_in_ns))
 
     def stop(self) -> None:
+        """Stop the fusion worker thread."""
         self.worker.stop()
 
 
@@ -348,6 +365,7 @@ make_node = FusionNode
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the fusion node (``argv``: the command line, ``--ros-args`` included); returns the exit code."""
     return run_node(FusionNode, argv)
 
 
