@@ -94,7 +94,7 @@ def warm_up_fusion(fusion) -> None:
 def warm_up_tracker(tracker) -> None:
     """Steps on made-up person clouds (the first frame only initialises the filters; small and
     writable, then large and read-only), then ``tracker.reset()``: back to its seeded start."""
-    from .tracker.body_estimation import sagittal_yaw
+    from .tracker.torso import sagittal_yaw
 
     # the torso's mirror-symmetry search runs only on a clear cross-section of a real torso
     ring = np.random.default_rng(1).normal(size=(400, 2))
