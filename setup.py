@@ -1,3 +1,4 @@
+import os
 from glob import glob
 
 from setuptools import find_packages, setup
@@ -14,10 +15,11 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
-        ("share/" + package_name + "/config", glob("config/*")),
+        ("share/" + package_name + "/config", [f for f in glob("config/*") if os.path.isfile(f)]),
+        ("share/" + package_name + "/config/rigs", glob("config/rigs/*.yaml")),
         ("share/" + package_name + "/launch", glob("launch/*.py")),
     ],
-    package_data={package_name + ".data": ["*.yaml"]},
+    package_data={package_name + ".data": ["*.yaml", "*.npz", "*.md"]},
     include_package_data=True,
     install_requires=["setuptools", "numpy", "scipy", "numba", "pyyaml", "rosbags"],
     extras_require={"plots": ["matplotlib"]},

@@ -119,6 +119,8 @@
           close_px: 3                 # closing of the robot mask (px, odd)
           remove_dilate_px: 5         # the robot mask kept out of the person is dilated by this (px)
           zone: [0.42, 2.4, -1.45, 1.45, 1.05, 2.9]   # the robot grows only in this box ([.nan] = off)
+          base_m: [1.05, 0.0, 2.32]   # the robot's base (m): a camera without seed_box seeds in its projection ([.nan] = off)
+          seed_radius_m: 0.15         # ... of a ball this big about it (m), which the arm fills in any pose
         points:                       # mask -> 3D points (thesis 3.2.2)
           min_depth_mm: 500           # Kinect v2 range (mm)
           max_depth_mm: 4500
@@ -250,6 +252,11 @@ tracker:
     # horizon_s: 0.3                    # TrackResult.predicted this far ahead (s)
     # torso_sigma: 0.03                 # sigma reported for the torso joints (m)
     # min_joint_sigma: 0.02             # and at least this for the arm joints (m)
+    # unsure_confidence: 0.5            # the default: unsure of every joint below this torso fit
+    # unsure_jump: 0.12                 # ... or its chest this far off the track's prediction (m)
+    # unsure_turn_deg: 30.0             # ... or its yaw this far (deg)
+    # unsure_points: 1.5                # an arm unsure with fewer than this x the minimum inner points
+    # unsure_sigma: 0.1                 # an unsure joint's sigma at least this (m): a wider envelope
     # The protective envelope (issue 6; tracker/envelope.py): capsules around the tracked arm bones,
     # radius r_bone + envelope_body_margin + envelope_k_sigma x sigma + max_speed x latency, published
     # on /fivesix/arm_cylinders and (predicted) /fivesix/arm_cylinders_predicted.

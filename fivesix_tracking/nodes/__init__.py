@@ -4,6 +4,9 @@ Modules:
 
 * :mod:`.msgs` - the only place converting numpy <-> rclpy messages (images, camera_info,
   clouds, stamps, ground truth); bad input raises :class:`~.msgs.MessageError` naming the topic;
+* :mod:`.raw` - the hot message path: raw (CDR) subscriptions read through numpy views
+  (:mod:`fivesix_tracking.wire`), pre-serialized clouds, images and joints for ``publish(bytes)``;
+  :mod:`.envelope_markers` - the tracker's marker arrays from a serialized template;
 * :mod:`.qos` - sensor-data QoS for ``/kinect2_*/sd/*``, reliable for our outputs;
 * :mod:`.markers` - the tracker's ``visualization_msgs/Marker`` s (envelope, joints, body);
 * :mod:`.runtime` - process set-up and the entry helper :func:`~.runtime.run_node`, the node
@@ -60,3 +63,9 @@ A per-camera node (the segmenter) is started once per camera as ``segmenter_<cam
 ``-p camera:=<camera>``. Outputs carry the stamp of the input they were computed from
 (``msgs.header_ns(msg)``), never ``now()``.
 """
+
+# A node process handles SIGINT/SIGTERM from its first import on (nodes/stopping.py): this
+# package is imported before any node module, by `python -m` and by the console scripts.
+from . import stopping as _stopping  # noqa: E402
+
+_stopping.install_early()

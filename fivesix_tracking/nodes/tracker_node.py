@@ -32,9 +32,15 @@ orientation); it is never dropped (the array always has nine poses) nor frozen a
      "missing_joints": ["left_wrist"], "present": {"chest": true, ...},
      "latency_ms": .., "processing_ms": .., "points": N, "profile": "seed",
      "prediction_margin_m": .., "envelope_radius_m": .., "envelope_radius_predicted_m": ..,
-     "envelope_fallback": true, "envelope_horizon_s": 0.3}
+     "envelope_fallback": true, "envelope_horizon_s": 0.3, "rate_hz": 29.8, "skipped_busy": 0,
+     "unsure_joints": ["right_elbow", ..], "torso_confidence": 0.8, "unsure_reasons": ["torso_jump"]}
 
-(the envelope keys: below).
+(``rate_hz``: frames tracked per second over the last 5 s, the effective rate; ``skipped_busy``:
+clouds dropped so far because a newer one was waiting: load shedding, see below)
+
+(the envelope keys: below; the last three only from a tracker that says how sure it is, the
+``default``: :func:`~fivesix_tracking.tracker.result.unsure_status`; an unsure joint's envelope
+is already widened by the tracker's sigma).
 
 (``JointState`` was not used: its positions are joint angles, not points; a ``MarkerArray`` alone
 cannot say "missing" except by a DELETE, which is an instruction to a viewer, not data.)
@@ -80,7 +86,8 @@ reads this topic as DESIGN's arm cylinders then keeps away from the envelope, ne
 thinner bones alone. The bare tracked bones stay visible as the joint spheres (ns ``joints``, at
 the tracked joints) and as ``/fivesix/joints``. Markers, DESIGN's conventions, a fixed set of
 ``(ns, id)`` every frame, each an ADD or a ``DELETE`` (a limb, joint or reach sphere not there this
-frame; everything when nobody is there), built by :func:`~.markers.result_markers`:
+frame; everything when nobody is there), as :func:`~.markers.result_markers` builds them (published from
+a serialized template, :mod:`.envelope_markers`, equal to it field by field):
 
 * ns ``arm_cylinders``, id = the index of the bone's child joint (4 right upper arm, 5 right
   forearm, 7 left upper arm, 8 left forearm): the capsule's ``CYLINDER`` from ``a`` to ``b``
@@ -116,7 +123,12 @@ the latency, so an arm is mostly re-added: an ADD of a known id replaces it), ``
 ``REMOVE`` when the limb goes missing (or its reach sphere comes back to a bone) or the person
 is lost; a per-shape object keeps an articulated arm exact.
 
-Bad input never ends the node: a cloud with a bad field layout (no float32 x/y/z, a field beyond
+The cloud comes in raw (:mod:`.raw`) and the joints and marker arrays go out pre-serialized
+(:mod:`.envelope_markers`: the arrays' layout serialized once, a frame writes its numbers into it);
+``step_cpu_ms_mean`` in ``/diagnostics`` is the tracker step's own CPU (thread time),
+``envelope_cpu_ms_mean`` the envelope geometry's.
+
+Bad input never ends the node: bytes that do not decode as a PointCloud2, a cloud with a bad field layout (no float32 x/y/z, a field beyond
 point_step), truncated data, in a frame other than ``workcell_frame`` (an empty frame_id is taken
 as it) or stamped not after the previous one is dropped with one throttled warning and counted
 (``dropped_bad_messages``, ``out_of_order`` in ``/diagnostics``). NaN or inf points are left out
@@ -170,8 +182,10 @@ from ..failsafe import LEVEL, Admission, FailSafe, FailSafeConfig, FailSafeConfi
 from ..topic_guard import TopicGuard
 from ..joints import JOINT_NAMES, N_JOINTS, TRACKED_JOINTS
 from ..tracker.envelope import MISSING, EnvelopeConfig, envelopes, mean_radius, prediction_margin
-from . import msgs
-from .markers import RGBA_PREDICTED, result_markers
+from ..tracker.result import unsure_status
+from . import msgs, raw
+from .envelope_markers import EnvelopeMarkers
+from .markers import RGBA_PREDICTED
 from .qos import RELIABLE_QOS
 from ..warm_up import warm_up_tracker
 from ..stamp_restart import RESTART_NS, StampRestart
@@ -341,8 +355,7 @@ class TrackerNode(FivesixNode):
     def __init__(self, *, context: Context | None = None, cli_args: list[str] | None = None,
                  **kwargs: Any) -> None:
         super().__init__(NODE_NAME, context=context, cli_args=cli_args, **kwargs)
-        from ..tracker import FILTERS, build_tracker
-        from ..tracker.profiles import needs_body
+        from ..tracker import FILTERS, build_tracker, needs_body
 
         self.p = p = self.declare_params(PARAMS)
         values = vars(self.declare_params(tracker_params(p.profile)))
@@ -362,6 +375,10 @@ class TrackerNode(FivesixNode):
                                        body_margin=p.envelope_body_margin, hand_length=p.envelope_hand_length,
                                        missing=p.envelope_missing)
 
+        # the marker arrays serialized from templates (envelope_markers.py): no Marker objects a frame
+        self.markers = EnvelopeMarkers(self.frame, p.joint_radius)
+        self.markers_predicted = EnvelopeMarkers(self.frame, p.joint_radius, suffix="_predicted",
+                                                 rgba=RGBA_PREDICTED)
         self.pub_joints = self.create_publisher(PoseArray, JOINTS_TOPIC, RELIABLE_QOS)
         self.pub_cyl = self.create_publisher(MarkerArray, CYLINDERS_TOPIC, RELIABLE_QOS)
         self.pub_pred = self.create_publisher(MarkerArray, PREDICTED_TOPIC, RELIABLE_QOS)
@@ -396,6 +413,8 @@ class TrackerNode(FivesixNode):
         self.rate = RateWindow()
         self.window_latency: list[float] = []  # since the last diagnostics
         self.window_processing: list[float] = []
+        self.window_step_cpu: list[float] = []  # the tracker step's own CPU (thread time), ms
+        self.window_envelope_cpu: list[float] = []  # the envelope geometry's (tracker/envelope.py), ms
         self.out_of_order = 0
         self.track_errors = 0
         self.nonfinite_points = 0  # points left out of the clouds: NaN or inf
@@ -403,7 +422,7 @@ class TrackerNode(FivesixNode):
         self.worker = LatestWorker(self._track, "track", self._track_failed)
 
         self.callback = drop_bad_messages(self, IN_TOPIC, self.on_cloud, p.log_throttle)
-        self.create_subscription(PointCloud2, IN_TOPIC, self.callback, RELIABLE_QOS)
+        self.create_subscription(PointCloud2, IN_TOPIC, self.callback, RELIABLE_QOS, raw=True)  # CDR: nodes/raw.py
         self.create_timer(1.0 / p.status_rate, self.heartbeat)
         self.create_timer(p.diagnostics_period, self.publish_diagnostics)
         self.create_timer(1.0, self.check_publishers)
@@ -419,17 +438,19 @@ class TrackerNode(FivesixNode):
 
 
     # ------------------------------------------------------------------ per cloud
-    def on_cloud(self, msg: PointCloud2) -> None:
-        """A fused cloud: checked (frame, finite points, stamp after the previous) and handed to the tracking
-        worker; a restart of the input (stamps going back) resets the tracker first.
+    def on_cloud(self, data: bytes) -> None:
+        """A fused cloud's CDR bytes (a raw subscription): checked (decodes, frame, finite points, stamp after
+        the previous) and handed to the tracking worker; a restart of the input (stamps going back) resets
+        the tracker first.
 
         A cloud older than ``max_latency`` (or from the future) is dropped and counted here
         (:class:`~fivesix_tracking.failsafe.FailSafe`), never tracked as current.
 
         Raises:
-            MessageError: a cloud that cannot be read, in another frame, or not after the previous one
-                (dropped by the caller).
+            MessageError: bytes that do not decode, a cloud that cannot be read, in another frame, or not
+                after the previous one (dropped by the caller).
         """
+        msg = raw.point_cloud(data, IN_TOPIC)
         cloud, nonfinite = msgs.cloud_to_points(msg, IN_TOPIC, frame_id=self.frame)
         stamp = msgs.header_ns(msg)
         if nonfinite:
@@ -472,14 +493,16 @@ class TrackerNode(FivesixNode):
                                 throttle_duration_sec=self.p.log_throttle or None)
 
     def _track_locked(self, stamp: int, cloud: np.ndarray, t0: float) -> None:
+        c0 = time.thread_time()
         r = self.tracker.step(cloud, stamp)
+        step_cpu_ms = 1000.0 * (time.thread_time() - c0)
         person = len(cloud) >= self.p.min_person_points
         joints = r.joints if person else np.full((N_JOINTS, 3), np.nan)
         present = r.present if person else np.zeros(N_JOINTS, dtype=bool)
         self.person = person
         frame = self.frame
 
-        self.pub_joints.publish(msgs.joints_to_pose_array(joints, stamp, frame, JOINTS_TOPIC))
+        self.pub_joints.publish(raw.pose_array(joints, stamp, frame, JOINTS_TOPIC))
         latency_s = (self.now_ns() - stamp) / 1e9
         if latency_s > self.p.max_latency:
             # the data aged beyond the cap while being tracked: the geometry stops at the cap, and
@@ -489,15 +512,16 @@ class TrackerNode(FivesixNode):
                 f"{self.p.max_latency:g} s: published with the envelope marked invalid",
                 throttle_duration_sec=self.p.log_throttle or None)
         latency_s = min(max(latency_s, 0.0), self.p.max_latency)
+        c1 = time.thread_time()
         env = envelopes(r, latency_s, self.p.prediction_horizon, self.envelope)
+        envelope_cpu_ms = 1000.0 * (time.thread_time() - c1)
         current, predicted = (env.current, env.predicted) if person else ((), ())
         margin = prediction_margin(self.p.max_speed, env.horizon_s, latency_s)
         pred_joints = joints if r.predicted is None or not person else np.asarray(r.predicted, dtype=float)
-        self.pub_cyl.publish(result_markers(current, joints, present, r.shapes.torso, r.shapes.head, person, stamp,
-                                            frame, joint_radius=self.p.joint_radius, topic=CYLINDERS_TOPIC))
-        self.pub_pred.publish(result_markers(predicted, pred_joints, present, r.shapes.torso, r.shapes.head, person,
-                                             stamp, frame, joint_radius=self.p.joint_radius, body_margin=margin,
-                                             suffix="_predicted", rgba=RGBA_PREDICTED, topic=PREDICTED_TOPIC))
+        self.pub_cyl.publish(self.markers.serialize(current, joints, present, r.shapes.torso, r.shapes.head, person,
+                                                    stamp))
+        self.pub_pred.publish(self.markers_predicted.serialize(predicted, pred_joints, present, r.shapes.torso,
+                                                               r.shapes.head, person, stamp, body_margin=margin))
         if self.pub_collision is not None:
             self._publish_collision(collision_shapes(current, r.shapes.torso, r.shapes.head) if person else [], stamp)
         processing_ms = 1000.0 * (time.perf_counter() - t0)
@@ -517,6 +541,8 @@ class TrackerNode(FivesixNode):
             "envelope_radius_m": round(mean_radius(current), 4),
             "envelope_radius_predicted_m": round(mean_radius(predicted), 4),
             "envelope_fallback": bool(env.fallback), "envelope_horizon_s": round(float(env.horizon_s), 4),
+            "rate_hz": round(self.rate.rate(), 2), "skipped_busy": self.worker.replaced,
+            **unsure_status(r),
             **self._failsafe_status(now_ns),
         }
         self.pub_status.publish(msgs.json_string(self.last))
@@ -525,6 +551,8 @@ class TrackerNode(FivesixNode):
         self.rate.add()
         self.window_latency.append(latency_ms)
         self.window_processing.append(processing_ms)
+        self.window_step_cpu.append(step_cpu_ms)
+        self.window_envelope_cpu.append(envelope_cpu_ms)
 
     def _publish_collision(self, shapes: list[Shape], stamp: int) -> None:
         assert self.pub_collision is not None
@@ -569,7 +597,7 @@ class TrackerNode(FivesixNode):
                     # stamp plus the silence (a stamp of its own: not mistaken for that data's output)
                     lost_stamp = self.failsafe.out_stamp_ns + int(silent * 1e9)
                     nan = np.full((N_JOINTS, 3), np.nan)
-                    self.pub_joints.publish(msgs.joints_to_pose_array(nan, lost_stamp, self.frame, JOINTS_TOPIC))
+                    self.pub_joints.publish(raw.pose_array(nan, lost_stamp, self.frame, JOINTS_TOPIC))
             radius = None
             if state in (State.STALE, State.INPUT_LOST) and self.last_envelope is not None:
                 current, predicted, torso, head, stamp, latency_s, margin = self.last_envelope
@@ -578,12 +606,9 @@ class TrackerNode(FivesixNode):
                 radius = round(mean_radius(caps), 4)
                 nan = np.full((N_JOINTS, 3), np.nan)
                 none = np.zeros(N_JOINTS, dtype=bool)
-                self.pub_cyl.publish(result_markers(caps, nan, none, torso, head, True, stamp, self.frame,
-                                                    joint_radius=self.p.joint_radius, topic=CYLINDERS_TOPIC))
-                self.pub_pred.publish(result_markers(grown(predicted, more), nan, none, torso, head, True, stamp,
-                                                     self.frame, joint_radius=self.p.joint_radius,
-                                                     body_margin=margin + more, suffix="_predicted",
-                                                     rgba=RGBA_PREDICTED, topic=PREDICTED_TOPIC))
+                self.pub_cyl.publish(self.markers.serialize(caps, nan, none, torso, head, True, stamp))
+                self.pub_pred.publish(self.markers_predicted.serialize(grown(predicted, more), nan, none, torso, head,
+                                                                       True, stamp, body_margin=margin + more))
                 if self.pub_collision is not None:
                     self._publish_collision(collision_shapes(caps, torso, head), stamp)
             status = {"node": NODE_NAME, "heartbeat": True, "stamp_ns": self.failsafe.out_stamp_ns,
@@ -614,8 +639,9 @@ class TrackerNode(FivesixNode):
     def publish_diagnostics(self) -> None:
         """Publish the tracker's status and one per filter on ``/diagnostics`` (timer)."""
         with self.lock:
-            lat, proc = self.window_latency, self.window_processing
-            self.window_latency, self.window_processing = [], []
+            lat, proc, step, env = (self.window_latency, self.window_processing, self.window_step_cpu,
+                                    self.window_envelope_cpu)
+            self.window_latency, self.window_processing, self.window_step_cpu, self.window_envelope_cpu = [], [], [], []
         r = self.last_result
         stamp = self.last_stamp_ns or 0
         values = {
@@ -625,6 +651,8 @@ class TrackerNode(FivesixNode):
             "latency_ms_max": float(np.max(lat)) if lat else math.nan,
             "processing_ms_mean": float(np.mean(proc)) if proc else math.nan,
             "processing_ms_max": float(np.max(proc)) if proc else math.nan,
+            "step_cpu_ms_mean": float(np.mean(step)) if step else math.nan,
+            "envelope_cpu_ms_mean": float(np.mean(env)) if env else math.nan,
             "missing_joints": self.last.get("missing_joints", []),
             "dropped_bad_messages": self.callback.dropped[0], "out_of_order": self.out_of_order,
             "dropped_nonfinite_points": self.nonfinite_points,
