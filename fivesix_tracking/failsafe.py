@@ -30,9 +30,10 @@ Input admission (:meth:`FailSafe.admit`): a cloud whose age on this node's clock
 stamp``) is beyond ``max_age`` is dropped and counted, never tracked as current (a link that
 comes back replays queued clouds; a bag on another clock has year-old stamps); one stamped
 more than ``max_future`` ahead of ``now`` likewise (a clock that jumped back, another host's
-clock). A stamp not after the previous one is out of order, unless it is fresh and more than
-``restart_s`` back: the input restarted (a bag loop on sim time: the clock went back with it),
-and the caller resets.
+clock). A stamp not after the previous one is out of order, unless it is more than
+``restart_s`` back: fresh (at most ``stale_after`` old), the input restarted (a bag loop on sim
+time: the clock went back with it) and the caller resets; older, it is queued data replayed (a
+link that came back delivers what its writers held): dropped and counted, never a restart.
 """
 
 from __future__ import annotations
@@ -72,6 +73,7 @@ class Admission(str, enum.Enum):
     TOO_OLD = "too_old"
     FROM_FUTURE = "from_future"
     OUT_OF_ORDER = "out_of_order"
+    REPLAYED = "replayed"  # far back and not fresh: queued data replayed (a link that came back)
 
 
 class FailSafeConfigError(ValueError):
@@ -122,6 +124,7 @@ class Counters:
     from_future: int = 0
     out_of_order: int = 0
     restarts: int = 0
+    replayed: int = 0
 
 
 @dataclass
@@ -156,6 +159,9 @@ class FailSafe:
         last = self.last_stamp_ns
         if last is not None and stamp_ns <= last:
             if StampRestart(int(c.restart_s * NS)).went_back(last, stamp_ns):
+                if age > c.stale_after:  # old data far back: replayed, not a restart
+                    self.counters.replayed += 1
+                    return Admission.REPLAYED
                 self.counters.restarts += 1
                 self.last_stamp_ns = stamp_ns
                 return Admission.RESTART
@@ -214,6 +220,7 @@ class FailSafe:
             "input_silent_s": None if silent is None else round(silent, 3),
             "dropped_too_old": self.counters.too_old, "dropped_from_future": self.counters.from_future,
             "out_of_order": self.counters.out_of_order, "restarts": self.counters.restarts,
+            "dropped_replayed": self.counters.replayed,
         }
 
 

@@ -84,6 +84,15 @@ def test_fresh_stamps_going_back_are_a_restart():
     assert f.admit(3 * NS, 3 * NS + NS // 10, 0.2) is Admission.OUT_OF_ORDER
 
 
+def test_replayed_data_going_back_is_no_restart():
+    f = fs(stale_after=0.5)
+    assert f.admit(10 * NS, 10 * NS + NS // 10, 0.0) is Admission.ACCEPT
+    # a link comes back: a writer's queued cloud from 1.2 s before the last one, 1.3 s old now
+    assert f.admit(8 * NS + 8 * NS // 10, 10 * NS + NS // 10, 0.1) is Admission.REPLAYED
+    assert f.counters.replayed == 1 and f.counters.restarts == 0 and f.last_stamp_ns == 10 * NS
+    assert f.status(10 * NS + NS // 10, 0.1)["dropped_replayed"] == 1
+
+
 def test_stamps_from_the_future_are_dropped():
     f = fs(max_future=0.5)
     assert f.admit(10 * NS, 9 * NS, 0.0) is Admission.FROM_FUTURE
@@ -143,6 +152,8 @@ def test_invariants_over_any_event_sequence(events):
         stamp = now - dstamp
         prev = f.last_stamp_ns
         a = f.admit(stamp, now, wall)
+        if a is Admission.RESTART:
+            assert (now - stamp) / NS <= f.config.stale_after
         if a in (Admission.ACCEPT, Admission.RESTART):
             assert (now - stamp) / NS <= f.config.max_age
             if a is Admission.ACCEPT and prev is not None:

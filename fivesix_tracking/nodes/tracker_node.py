@@ -400,7 +400,8 @@ class TrackerNode(FivesixNode):
         except FailSafeConfigError as exc:
             raise ParameterError(f"fail-safe settings: {exc}") from None
         self.topic_guards = [TopicGuard(IN_TOPIC, p.expected_input_publishers)] if p.expected_input_publishers else []
-        self.topic_guards += [TopicGuard(t, [self.get_name()]) for t in (JOINTS_TOPIC, CYLINDERS_TOPIC, STATUS_TOPIC)]
+        # the safety outputs are this node's alone (/fivesix/status is shared: fusion reports there too)
+        self.topic_guards += [TopicGuard(t, [self.get_name()]) for t in (JOINTS_TOPIC, CYLINDERS_TOPIC, PREDICTED_TOPIC)]
         self.spoofed: list[str] = []  # the guards' complaints, newest check
         self.last_envelope: tuple | None = None  # what the heartbeat grows: (current, torso, head, stamp, latency)
         self.lost_announced = False
@@ -461,6 +462,12 @@ class TrackerNode(FivesixNode):
         now = self.now_ns()
         last = self.last_stamp_ns
         admission = self.failsafe.admit(stamp, now, time.monotonic())
+        if admission is Admission.REPLAYED:
+            self.get_logger().warning(
+                f"{IN_TOPIC}: a cloud {(last - stamp) / 1e9:.2f} s behind the previous one and "
+                f"{(now - stamp) / 1e9:.2f} s old: replayed data (a link that came back), dropped, not a restart "
+                f"({self.failsafe.counters.replayed} so far)", throttle_duration_sec=self.p.log_throttle or None)
+            return
         if admission in (Admission.TOO_OLD, Admission.FROM_FUTURE):
             c = self.failsafe.counters
             self.get_logger().warning(
