@@ -195,11 +195,14 @@ def cmd_launch(args: argparse.Namespace) -> int:
     """Start the node graph (fivesix_tracking.launcher)."""
     from .launcher import LaunchError, launch
 
+    from .hosts import HostsError, parse_peers
+
     source = "synthetic" if args.synthetic else "bag" if args.bag else "live"
     try:
         return launch(source, bag=args.bag, params_file=args.params_file,
-                      single_process=args.single_process, domain=args.domain)
-    except LaunchError as e:
+                      single_process=args.single_process, domain=args.domain, role=args.role,
+                      peers=parse_peers(args.peers))
+    except (LaunchError, HostsError) as e:
         print(f"fivesix launch: {e}", file=sys.stderr)
         return 2
 
@@ -460,6 +463,10 @@ def build_parser() -> argparse.ArgumentParser:
     mode.add_argument("--single-process", dest="single_process", action="store_true",
                       help="all nodes in this process, one executor")
     la.add_argument("--domain", type=int, help="ROS_DOMAIN_ID for the graph")
+    la.add_argument("--role", choices=("all", "cameras", "robot"), default="all",
+                    help="the nodes of this host: cameras (source + segmenters), robot (fusion + tracker), all")
+    la.add_argument("--peers", metavar="IP,...", help="the other hosts (ROS_STATIC_PEERS; also SUBNET discovery "
+                    "and config/fastdds_hosts.xml unless set)")
     la.set_defaults(func=cmd_launch, single_process=False)
     return p
 

@@ -44,6 +44,8 @@ from functools import partial
 from pathlib import Path
 from typing import Any, Callable, Iterator, Sequence
 
+from .hosts import HOSTS_PROFILE, HostsError, check_role, host_env, in_role
+from .params_check import check_params_file as params_problems
 from .shipped import shipped_file
 
 PACKAGE = "fivesix_tracking"
@@ -81,6 +83,7 @@ class NodeSpec:
 
     @property
     def module_path(self) -> str:
+        """The node's module, ``fivesix_tracking.nodes.<module>``."""
         return f"{NODES_PACKAGE}.{self.module}"
 
     def available(self) -> bool:
@@ -122,6 +125,7 @@ class NodeInstance:
         return args
 
     def command(self, params_file: Path | None) -> list[str]:
+        """The command line that starts this node as a process of its own."""
         return [sys.executable, "-m", self.spec.module_path, *self.ros_args(params_file)]
 
 
@@ -143,6 +147,7 @@ def yaml_str(text: str) -> str:
 
 
 def log(text: str) -> None:
+    """One ``[launch]`` line on stderr."""
     print(f"[launch] {text}", file=sys.stderr, flush=True)
 
 
@@ -307,7 +312,7 @@ STOP_GRACE_S = 3.0
 
 def graph_plan(source: str, *, bag: str | os.PathLike | None = None,
                params_file: str | os.PathLike | None = None, base_env: dict[str, str] | None = None,
-               quiet: bool = False) -> GraphPlan:
+               quiet: bool = False, role: str = "all", peers: Sequence[str] = ()) -> GraphPlan:
     """The plan of a run (see :class:`GraphPlan`).
 
     Args:
@@ -318,11 +323,21 @@ def graph_plan(source: str, *, bag: str | os.PathLike | None = None,
         base_env: the environment the node processes inherit (default ``os.environ``): only
             what it lacks goes into :attr:`GraphPlan.env`.
         quiet: no log line for nodes whose module does not exist.
+        role: the nodes of one host of a graph over hosts (:mod:`~fivesix_tracking.hosts`:
+            ``cameras``: the source and the segmenters; ``robot``: fusion and the tracker;
+            ``all``); a split role or ``peers`` (the other hosts' addresses) also sets the
+            discovery range ``SUBNET``, ``ROS_STATIC_PEERS`` and the cross-host Fast DDS profile
+            where the environment has none.
 
     Raises:
-        LaunchError: unknown source, ``bag`` source without a bag, an unreadable params file,
-            nothing to launch.
+        LaunchError: unknown source or role, ``bag`` source without a bag, an unreadable params
+            file or one with values the nodes would refuse (every problem, once, before any node
+            starts: :mod:`~fivesix_tracking.params_check`), nothing to launch.
     """
+    try:
+        check_role(role)
+    except HostsError as exc:
+        raise LaunchError(str(exc)) from None
     if source not in SOURCES:
         raise LaunchError(f"unknown source {source!r} (one of {', '.join(SOURCES)})")
     bag_path = resolve_bag(bag) if bag not in (None, "") and source == "bag" else None
@@ -331,10 +346,17 @@ def graph_plan(source: str, *, bag: str | os.PathLike | None = None,
     pf = Path(params_file) if params_file not in (None, "") else default_params_file(bag_path)
     if pf is not None:
         check_params_file(pf)
+        problems = params_problems(pf)
+        if problems:
+            raise LaunchError("the params file would not start the graph:\n  " + "\n  ".join(problems))
     extra = bag_params(bag_path, pf) if bag_path is not None else None
-    instances = plan(source, bag=bag_path, cameras=cameras_of(pf), extra=extra, quiet=quiet)
+    instances = [i for i in plan(source, bag=bag_path, cameras=cameras_of(pf), extra=extra, quiet=quiet)
+                 if in_role(role, i.spec.name)]
+    if not instances:
+        raise LaunchError(f"nothing to launch for source {source!r} on role {role!r}")
     base = dict(os.environ if base_env is None else base_env)
-    full = graph_env(base)
+    hosts_profile = shipped_file(HOSTS_PROFILE)
+    full = graph_env(host_env(base, role, list(peers), str(hosts_profile) if hosts_profile else None))
     env = {k: v for k, v in full.items() if base.get(k) != v}
     return GraphPlan(source, bag_path, pf, tuple(instances), env)
 
@@ -606,7 +628,8 @@ def run_single_process(instances: Sequence[NodeInstance], params_file: Path | No
 
 def launch(source: str, *, bag: str | os.PathLike | None = None,
            params_file: str | os.PathLike | None = None, single_process: bool = False,
-           domain: int | None = None, stop_timeout: float = 10.0) -> int:
+           domain: int | None = None, stop_timeout: float = 10.0, role: str = "all",
+           peers: Sequence[str] = ()) -> int:
     """Start the graph for ``source``; returns the exit code (see the module docstring).
 
     Raises:
@@ -614,12 +637,14 @@ def launch(source: str, *, bag: str | os.PathLike | None = None,
     """
     if domain is not None and not 0 <= domain <= 232:
         raise LaunchError(f"--domain {domain}: a ROS domain is 0-232 (101 at most with many processes)")
-    gp = graph_plan(source, bag=bag, params_file=params_file)
+    gp = graph_plan(source, bag=bag, params_file=params_file, role=role, peers=peers)
     for line in gp.summary()[:-1]:
         log(line)
     if single_process:
         return run_single_process(gp.instances, gp.params_file, domain)
-    env = graph_env(domain=domain)
+    env = {**os.environ, **gp.env}
+    if domain is not None:
+        env["ROS_DOMAIN_ID"] = str(domain)
     log(f"domain {env.get('ROS_DOMAIN_ID', '0')}, discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}, "
         f"Fast DDS profile {env.get(PROFILE_ENV, env.get('FASTDDS_DEFAULT_PROFILES_FILE', 'default'))}")
     return ProcessGraph(gp.instances, gp.params_file, env, stop_timeout).run()

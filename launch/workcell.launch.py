@@ -7,6 +7,10 @@ Arguments:
     bag: for ``source:=bag``, a rosbag2 directory or a ``fivesix synth`` output directory.
     params_file: the ROS 2 params file of every node (default: the ``workcell.yaml`` beside a
         ``fivesix synth`` bag, else the installed ``config/workcell.yaml``).
+    role: ``all`` (the default), or one host's share of a graph over hosts: ``cameras`` (the
+        source and the segmenters) or ``robot`` (fusion and the tracker); see fivesix_tracking.hosts.
+    peers: the other hosts' addresses, comma-separated (``ROS_STATIC_PEERS``); a split role or
+        peers also set SUBNET discovery and the cross-host Fast DDS profile unless set.
 
 What runs is :func:`fivesix_tracking.launcher.graph_plan`, the plan ``fivesix launch`` runs
 too: the same nodes (one segmenter per camera of ``params_file``), the same per-node
@@ -31,6 +35,7 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+from fivesix_tracking.hosts import ROLES, HostsError, parse_peers
 from fivesix_tracking.launcher import PACKAGE, SOURCES, LaunchError, graph_plan
 
 
@@ -64,8 +69,10 @@ def _graph(context):
     source = LaunchConfiguration("source").perform(context)
     try:
         gp = graph_plan(source, bag=LaunchConfiguration("bag").perform(context),
-                        params_file=LaunchConfiguration("params_file").perform(context))
-    except LaunchError as exc:
+                        params_file=LaunchConfiguration("params_file").perform(context),
+                        role=LaunchConfiguration("role").perform(context),
+                        peers=parse_peers(LaunchConfiguration("peers").perform(context)))
+    except (LaunchError, HostsError) as exc:
         raise RuntimeError(f"workcell.launch.py: {exc}") from None
     actions = [LogInfo(msg=line) for line in gp.summary()]
     nodes = []
@@ -93,5 +100,10 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("params_file", default_value="",
                               description="every node's params file (default: the workcell.yaml beside a "
                                           "`fivesix synth` bag, else the installed config/workcell.yaml)"),
+        DeclareLaunchArgument("role", default_value="all", choices=list(ROLES),
+                              description="this host's nodes: all | cameras (source + segmenters) | robot "
+                                          "(fusion + tracker)"),
+        DeclareLaunchArgument("peers", default_value="",
+                              description="the other hosts' addresses, comma-separated (ROS_STATIC_PEERS)"),
         OpaqueFunction(function=_graph),
     ])

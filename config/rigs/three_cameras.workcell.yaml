@@ -243,6 +243,11 @@ tracker:
     # horizon_s: 0.3                    # TrackResult.predicted this far ahead (s)
     # torso_sigma: 0.03                 # sigma reported for the torso joints (m)
     # min_joint_sigma: 0.02             # and at least this for the arm joints (m)
+    # unsure_confidence: 0.5            # the default: unsure of every joint below this torso fit
+    # unsure_jump: 0.12                 # ... or its chest this far off the track's prediction (m)
+    # unsure_turn_deg: 30.0             # ... or its yaw this far (deg)
+    # unsure_points: 1.5                # an arm unsure with fewer than this x the minimum inner points
+    # unsure_sigma: 0.1                 # an unsure joint's sigma at least this (m): a wider envelope
     # The protective envelope (issue 6; tracker/envelope.py): capsules around the tracked arm bones,
     # radius r_bone + envelope_body_margin + envelope_k_sigma x sigma + max_speed x latency, published
     # on /fivesix/arm_cylinders and (predicted) /fivesix/arm_cylinders_predicted.
@@ -252,10 +257,16 @@ tracker:
     envelope_body_margin: 0.04        # m past the bone's radius: the loose sleeve, the glove
     envelope_hand_length: 0.12        # m: the forearm's capsule goes on past the wrist (the hand)
     envelope_missing: reach           # a missing elbow / wrist: reach (a sphere of all the limb can reach) or drop
-    max_latency: 2.0                  # a latency beyond this (s) is clamped, with a warning (stamps off this clock)
+    max_latency: 2.0                  # data older than this (s) dropped on arrival; an output this old: envelope invalid
+    max_future: 0.5                   # a cloud stamped more than this (s) ahead of the node's clock is dropped
     joint_radius: 0.04                # radius of the joint spheres (m)
     min_person_points: 50             # fewer fused points: nobody there (all joints missing)
-    person_timeout: 1.0               # no fused cloud for this long (s): the person is lost
+    # The fail-safe contract (tracker_node's docstring, fivesix_tracking/failsafe.py): a status at least
+    # status_rate times a second, stale / lost input widens the last envelope, never clears it.
+    stale_after: 0.5                  # newest output older than this (s): stale, the envelope republished grown
+    input_timeout: 1.0                # no usable fused cloud for this long (s): input lost, the envelope invalid
+    status_rate: 10.0                 # Hz: the heartbeat on /fivesix/status
+    expected_input_publishers: [fusion]   # any other node publishing /fivesix/person/points is an error
     collision_objects: true           # /collision_object (moveit_msgs/CollisionObject) when moveit_msgs imports
     collision_prefix: fivesix_person_ # collision object ids: <prefix>right_upper_arm, ..., torso, head
     diagnostics_period: 1.0           # s between /diagnostics messages
