@@ -101,4 +101,6 @@ def test_node_stops_with_0_at_any_moment(tmp_path, phase, signals):
         node.close()
     assert code == 0, (code, node.stderr)
     assert "Traceback" not in node.stderr and "took more than" not in node.stderr, node.stderr
-    assert not [p for p in owned if p.exists()], owned
+    # its segments go; a port file (fastrtps_port*) stays while another participant of the
+    # domain on this machine still uses it (Fast DDS unlinks it with its last user)
+    assert not [p for p in owned if p.exists() and "fastrtps_port" not in p.name], owned

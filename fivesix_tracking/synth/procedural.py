@@ -275,6 +275,8 @@ class ProceduralMotion(Motion):
 
     # -- joints -----------------------------------------------------------------------------
     def joints(self, t: float | np.ndarray) -> np.ndarray:
+        """The nine joints at ``t`` (s; a scalar: (9, 3), an array: (T, 9, 3)), person frame, m;
+        ``t`` is clipped to the clip's duration."""
         scalar = np.ndim(t) == 0
         tt = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), 0.0, self.duration)
         q, swing, bob = self._eval(tt)

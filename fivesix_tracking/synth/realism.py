@@ -117,15 +117,18 @@ class Realism:
 
     @property
     def any_depth_effect(self) -> bool:
+        """Whether any depth-image effect is on (else the clean depth path runs)."""
         return any((self.lateral_sd_px, self.bilateral_gain, self.wiggle_mm, self.corner_mm[1],
                     self.multipath_mm, self.blur_window_s, self.interference_mm, self.interference_holes))
 
     @property
     def any_colour_effect(self) -> bool:
+        """Whether any colour-image effect is on."""
         return bool(self.jpeg_quality or self.shadows or self.highlights or self.registration_px[1])
 
     @property
     def any_timing_effect(self) -> bool:
+        """Whether any timing effect (stamps, drops, rate halving) is on."""
         return bool(self.colour_depth_stamp or self.host_latency_s[1] or self.burst_good_mean_s
                     or self.halving_good_mean_s)
 
