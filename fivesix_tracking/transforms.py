@@ -103,3 +103,22 @@ def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
     x /= np.linalg.norm(x)
     y = np.cross(z, x)
     return homogeneous(np.stack([x, y, z], axis=1), eye)
+
+
+def yaw_pitch_roll(yaw: np.ndarray, pitch: np.ndarray, roll: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) rotations Rz(yaw) Ry(pitch) Rx(roll) from angles in degrees (arrays of one
+    shape): + pitch leans forwards, + roll leans right (the person frame of the synthetic
+    motions, synth.actions and synth.procedural)."""
+    y, p, r = np.radians(yaw), np.radians(pitch), np.radians(roll)
+    cy, sy, cp, sp, cr, sr = np.cos(y), np.sin(y), np.cos(p), np.sin(p), np.cos(r), np.sin(r)
+    R = np.empty(np.shape(y) + (3, 3))
+    R[..., 0, 0] = cy * cp
+    R[..., 0, 1] = cy * sp * sr - sy * cr
+    R[..., 0, 2] = cy * sp * cr + sy * sr
+    R[..., 1, 0] = sy * cp
+    R[..., 1, 1] = sy * sp * sr + cy * cr
+    R[..., 1, 2] = sy * sp * cr - cy * sr
+    R[..., 2, 0] = -sp
+    R[..., 2, 1] = cp * sr
+    R[..., 2, 2] = cp * cr
+    return R

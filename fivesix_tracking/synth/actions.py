@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..transforms import yaw_pitch_roll
 from .scene import TABLE_TOP, TABLE_X, TABLE_Y
 from ..joints import (
     BONES,
@@ -125,23 +126,6 @@ def _angles(d: np.ndarray, ref_az: float) -> tuple[float, float]:
     return float(az), float(np.degrees(np.arcsin(np.clip(d[2], -1.0, 1.0))))
 
 
-def _rotations(yaw: np.ndarray, pitch: np.ndarray, roll: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) Rz(yaw) Ry(pitch) Rx(roll), degrees; +pitch leans forward, +roll leans right."""
-    y, p, r = np.radians(yaw), np.radians(pitch), np.radians(roll)
-    cy, sy, cp, sp, cr, sr = np.cos(y), np.sin(y), np.cos(p), np.sin(p), np.cos(r), np.sin(r)
-    R = np.empty(np.shape(y) + (3, 3))
-    R[..., 0, 0] = cy * cp
-    R[..., 0, 1] = cy * sp * sr - sy * cr
-    R[..., 0, 2] = cy * sp * cr + sy * sr
-    R[..., 1, 0] = sy * cp
-    R[..., 1, 1] = sy * sp * sr + cy * cr
-    R[..., 1, 2] = sy * sp * cr - cy * sr
-    R[..., 2, 0] = -sp
-    R[..., 2, 1] = cp * sr
-    R[..., 2, 2] = cp * cr
-    return R
-
-
 def _swing(d: np.ndarray, deg: np.ndarray) -> np.ndarray:
     """Rotate directions (N, 3) about the torso's y axis so a hanging arm moves forward by ``deg``."""
     b = np.radians(deg)
@@ -190,7 +174,7 @@ class _Body:
         pose = np.atleast_2d(pose)
         n = pose.shape[0]
         ang = pose[:, :3] if extra_angles is None else pose[:, :3] + extra_angles
-        R = _rotations(ang[:, 0], ang[:, 1], ang[:, 2])
+        R = yaw_pitch_roll(ang[:, 0], ang[:, 1], ang[:, 2])
         s = self.subject
         off = self.offsets()
         local = np.empty((n, N_JOINTS, 3))
@@ -748,12 +732,12 @@ class _Poses:
         yaw, roll = 4.0, 4.0
         pitch = 45.0
         for p in np.arange(0.0, 45.0, 0.5):
-            R = _rotations(np.array(yaw), np.array(p), np.array(roll))
+            R = yaw_pitch_roll(np.array(yaw), np.array(p), np.array(roll))
             local = R.T @ (target_w - hip)
             if np.linalg.norm(local - b.shoulder("R")) <= 0.92 * s.reach():
                 pitch = min(45.0, p + 2.0)
                 break
-        R = _rotations(np.array(yaw), np.array(pitch), np.array(roll))
+        R = yaw_pitch_roll(np.array(yaw), np.array(pitch), np.array(roll))
         local = R.T @ (target_w - hip)
         u, f = _ik(b.shoulder("R"), local, s.upper_arm, s.forearm, np.array([-0.3, -1.0, 0.4]))
         return _pose(_arm_from_dirs(u, f, -30.0, -10.0), tuple(hf[L_ARM]), yaw=yaw, pitch=pitch, roll=roll)

@@ -70,6 +70,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..transforms import yaw_pitch_roll
 from ..joints import (CHEST, HEAD, L_ELBOW, L_SHOULDER, L_WRIST, N_JOINTS, NECK, R_ELBOW, R_SHOULDER,
                       R_WRIST)
 from .actions import Motion, arm_clearance
@@ -161,24 +162,6 @@ def arm_directions(arm: np.ndarray, left: bool) -> tuple[np.ndarray, np.ndarray]
         up = up * np.array([1.0, -1.0, 1.0])
         fore = fore * np.array([1.0, -1.0, 1.0])
     return up, fore
-
-
-def _rotations(yaw: np.ndarray, pitch: np.ndarray, roll: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) Rz(yaw) Ry(pitch) Rx(roll), degrees; + pitch leans forwards, + roll leans right
-    (the convention of :mod:`.actions`)."""
-    y, p, r = np.radians(yaw), np.radians(pitch), np.radians(roll)
-    cy, sy, cp, sp, cr, sr = np.cos(y), np.sin(y), np.cos(p), np.sin(p), np.cos(r), np.sin(r)
-    R = np.empty(np.shape(y) + (3, 3))
-    R[..., 0, 0] = cy * cp
-    R[..., 0, 1] = cy * sp * sr - sy * cr
-    R[..., 0, 2] = cy * sp * cr + sy * sr
-    R[..., 1, 0] = sy * cp
-    R[..., 1, 1] = sy * sp * sr + cy * cr
-    R[..., 1, 2] = sy * sp * cr - cy * sr
-    R[..., 2, 0] = -sp
-    R[..., 2, 1] = cp * sr
-    R[..., 2, 2] = cp * cr
-    return R
 
 
 def _minimum_jerk(s: np.ndarray) -> np.ndarray:
@@ -325,7 +308,7 @@ def pose_joints(subject: Subject, q: np.ndarray, swing: np.ndarray | None = None
             f = np.concatenate([c * f[:, :1] - s * f[:, 2:], f[:, 1:2], s * f[:, :1] + c * f[:, 2:]], axis=1)
         local[:, el] = local[:, sh] + subject.upper_arm * u
         local[:, wr] = local[:, el] + subject.forearm * f
-    R = _rotations(q[:, YAW], q[:, PITCH], q[:, ROLL])
+    R = yaw_pitch_roll(q[:, YAW], q[:, PITCH], q[:, ROLL])
     hip = np.stack([q[:, RX], q[:, RY], np.full(n, geo.hip)], axis=-1)
     return np.einsum("nij,nkj->nki", R, local) + hip[:, None, :]
 
@@ -340,7 +323,7 @@ def pose_problems(subject: Subject, q: np.ndarray, j: np.ndarray | None = None) 
     bad = ~(rom_ok(q[:, R_ARM]) & rom_ok(q[:, L_ARM]))
     bad |= arm_clearance(subject, j) < 0.005
     s = subject
-    R = _rotations(q[:, YAW], q[:, PITCH], q[:, ROLL])
+    R = yaw_pitch_roll(q[:, YAW], q[:, PITCH], q[:, ROLL])
     # the trunk as the renderer's chest ellipsoid (gown included), in the torso frame
     centre = j[:, CHEST] - 0.03 * R[:, :, 2]
     semi = np.array([0.5 * s.torso_depth * 1.12, 0.5 * s.torso_width * 1.12, 0.135 * s.height * 1.12])
@@ -384,7 +367,7 @@ def _sample_arm(rng: np.random.Generator, family: str) -> np.ndarray:
 
 def _family_ok(subject: Subject, q: np.ndarray, j: np.ndarray, fam: tuple[str, str]) -> bool:
     """The pose does what its family says (a hand above the head, behind the back, ...)."""
-    R = _rotations(q[YAW:YAW + 1], q[PITCH:PITCH + 1], q[ROLL:ROLL + 1])[0]
+    R = yaw_pitch_roll(q[YAW:YAW + 1], q[PITCH:PITCH + 1], q[ROLL:ROLL + 1])[0]
     for f, (wr, side) in zip(fam, ((R_WRIST, -1.0), (L_WRIST, 1.0))):
         loc = R.T @ (j[wr] - j[CHEST])
         if f == "overhead" and j[wr, 2] < j[HEAD, 2] + 0.02:
