@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray
 from sensor_msgs.msg import CameraInfo, Image, JointState
@@ -237,7 +238,9 @@ def test_graph_plan_is_one_for_both_launchers(tmp_path):
         graph_plan("bag", bag="")
     (tmp_path / "bag").mkdir()
     (tmp_path / "bag" / "metadata.yaml").write_text("")
-    (tmp_path / "workcell.yaml").write_text(PARAMS_FILE.read_text().replace("    body:\n", "    nobody:\n"))
+    doc = yaml.safe_load(PARAMS_FILE.read_text())
+    del doc["tracker"]["ros__parameters"]["body"]  # no inline body: the body.yaml beside the bag
+    (tmp_path / "workcell.yaml").write_text(yaml.safe_dump(doc))
     (tmp_path / "body.yaml").write_text("subject: 1\n")
     for bag in (tmp_path, tmp_path / "bag"):  # a synth directory, or its rosbag2 directory
         gp = graph_plan("bag", bag=bag, base_env={})

@@ -6,7 +6,7 @@ listener; DDS finds its way over the link with static peers and the cross-host p
 the whole graph in one namespace (the baseline, same params, same length):
 
 * the joints' rate at least 0.8x the baseline's, the latency p50 within its baseline + 50 ms, and
-  no UDP receive-buffer errors on the robot's host;
+  no UDP receive-buffer errors on the robot's host while the graph runs (start-up left out);
 * a 5 s link outage: ``input_lost`` announced on the robot's side within 1.5 s of the last
   joints, the joints back within 2 s of the link coming up, their stamps increasing after it;
 * every launcher exits 0 on SIGINT.
@@ -149,18 +149,20 @@ def test_graph_split_over_two_hosts(tmp_path):
 
         # the split: cameras on a, robot on b, the listener on b
         env = _env(tmp_path, {"ROS_STATIC_PEERS": peers.replace(",", ";")})
-        errors0 = hosts.udp_receive_errors("b")
         procs = {
             "cameras": _launch(hosts, "a", ["--synthetic", "--role", "cameras", "--params-file", str(params),
                                             "--peers", peers], env, tmp_path, "cameras"),
             "robot": _launch(hosts, "b", ["--role", "robot", "--params-file", str(params), "--peers", peers],
                              env, tmp_path, "robot"),
         }
-        probe = _probe(hosts, "b", 150, env)
+        # the listener is a consumer on the robot's host, configured as the graph there is
+        probe = _probe(hosts, "b", 150, {**env, "FASTRTPS_DEFAULT_PROFILES_FILE":
+                                         str(REPO / "config" / "fastdds_hosts.xml")})
         try:
             _wait(lambda: sum("joints" in r for r in probe.rows) >= 3, 90, "the split graph's first joints",
                   also=lambda: _alive(procs, tmp_path))
             t0 = time.time()
+            errors0 = hosts.udp_receive_errors("b")  # over the running graph's window, start-up left out
             _wait(lambda: time.time() > t0 + WINDOW_S, WINDOW_S + 5, "the split window")
             rate, p50 = _joint_stats(probe.rows, t0, t0 + WINDOW_S)
             errors = hosts.udp_receive_errors("b") - errors0

@@ -307,8 +307,10 @@ def test_live_source_starts_the_algorithm_nodes_only(prefix, tmp_path):
                 return names <= set(probe.node.get_node_names()) and pub.get_subscription_count() >= 1
 
             probe.spin_until(up, timeout=START_DEADLINE_S, what=f"the nodes {sorted(names)} listening", also=run.alive)
-            graph = set(probe.node.get_node_names())
-            assert not {"synthetic_workcell", "player"} & graph, graph
+            # what launch started (the ROS graph may still list a node of the previous test for a
+            # while: a participant's name outlives its process until discovery forgets it)
+            started = [ln for ln in run.text.splitlines() if "process started with pid" in ln]
+            assert not [ln for ln in started if "synthetic_workcell_node-" in ln or "player_node-" in ln], started
             # the kernels are warm before a node subscribes
             probe.spin_until(lambda: run.text.count("kernels ready") >= 5, timeout=START_DEADLINE_S,
                              what="every warm-up", also=run.alive)
