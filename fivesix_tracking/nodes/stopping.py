@@ -129,12 +129,7 @@ def remove_own_shm() -> list[str]:
 def _exit_now(code: int, why: str) -> None:
     _log(why)
     remove_own_shm()
-    try:
-        sys.stdout.flush()
-        sys.stderr.flush()
-    except (OSError, ValueError):
-        pass
-    os._exit(code)
+    exit_process(code)
 
 
 def _watchdog() -> None:
