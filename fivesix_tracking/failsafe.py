@@ -150,6 +150,8 @@ class FailSafe:
         self.last_arrival_s = arrival_s
         age = (now_ns - stamp_ns) / NS
         c = self.config
+        if now_ns <= 0:  # the node's clock has not started (sim time before the first /clock): age unknown
+            age = 0.0
         if age > c.max_age:
             self.counters.too_old += 1
             return Admission.TOO_OLD

@@ -164,3 +164,9 @@ def test_invariants_over_any_event_sequence(events):
             assert s["data_age_s"] is not None and s["data_age_s"] <= f.config.max_age + 1e-9
         if s["state"] == "no_person":
             assert s["data_age_s"] <= f.config.stale_after + 1e-9
+
+
+def test_no_age_judged_before_the_clock_starts():
+    """Sim time before the first /clock reads 0: a bag's first clouds are not 'from the future'."""
+    f = fs()
+    assert f.admit(1_767_225_600 * NS, 0, 0.0) is Admission.ACCEPT
