@@ -5,7 +5,9 @@ camera loses the whole frame for all of them. The person clouds of the four Kine
 assembled here instead: clouds whose stamps lie within ``slop`` of a set's first stamp join
 that set; a set is emitted as soon as every camera has contributed, or once a message arrives
 more than ``slop + timeout`` after its first stamp (then with the cameras it has). Sets come out
-in stamp order and never share a message; a message older than the last emitted set is dropped.
+in stamp order and never share a message; a message that falls in the last emitted set's window
+(within ``slop`` of its first stamp, or before its last) is late and dropped: a camera that missed
+its set's timeout does not become a set of its own a few tens of ms after it.
 """
 
 from __future__ import annotations
@@ -48,7 +50,7 @@ class SetAssembler:
         self.timeout_ns = int(timeout_ns)
         self.min_cameras = min_cameras
         self._pending: list[CameraSet] = []
-        self._last_emitted_ns: int | None = None
+        self._last_emitted_ns: int | None = None  # the end of the last emitted set's window
         self.dropped_late = 0
         self.dropped_incomplete = 0
 
@@ -57,7 +59,7 @@ class SetAssembler:
         if camera not in self.cameras:
             raise SetAssemblerError(f"unknown camera {camera!r}; configured: {', '.join(self.cameras)}")
         stamp_ns = int(stamp_ns)
-        if self._last_emitted_ns is not None and stamp_ns <= self._last_emitted_ns + self.slop_ns // 2:
+        if self._last_emitted_ns is not None and stamp_ns <= self._last_emitted_ns:
             self.dropped_late += 1
             return []
         target = None
@@ -91,5 +93,5 @@ class SetAssembler:
                 self.dropped_incomplete += 1
                 continue
             out.append(s)
-            self._last_emitted_ns = max(st for st, _ in s.members.values())
+            self._last_emitted_ns = max(max(st for st, _ in s.members.values()), s.anchor_ns + self.slop_ns)
         return out

@@ -60,6 +60,18 @@ def test_late_message_is_dropped_not_reordered():
     assert len(sets) == 1 and a.dropped_late == 1
 
 
+def test_a_camera_later_than_its_sets_timeout_is_dropped_not_a_set_of_its_own():
+    # CI: a segmenter slow on a bag's first frames; its cloud (70 ms after the others' stamps, its
+    # clock and 30 Hz phase apart) came after the set had timed out and made a set 54 ms after it
+    a = SetAssembler(CAMS, slop_ns=100 * MS, timeout_ns=50 * MS)
+    msgs = [(c, t * MS) for c, t in zip(CAMS[:3], (0, 5, 10))]
+    msgs += [(c, 200 * MS + t * MS) for c, t in zip(CAMS[:3], (0, 5, 10))]  # times the first out
+    msgs += [("k4", 70 * MS), ("k4", 270 * MS)]
+    sets = feed(a, msgs)
+    assert [s.anchor_ns for s in sets] == [0, 200 * MS]
+    assert [len(s.members) for s in sets] == [3, 4] and a.dropped_late == 1
+
+
 @settings(max_examples=60, deadline=None)
 @given(st.lists(st.tuples(st.sampled_from(CAMS), st.integers(0, 3000)), min_size=1, max_size=80))
 def test_sets_are_ordered_disjoint_and_within_slop(msgs):
