@@ -42,13 +42,15 @@ def scenes(draw):
                 neighbourhood=draw(st.sampled_from([4, 8])),
                 adjacency=draw(st.integers(1, 3)),
                 max_iterations=draw(st.sampled_from([1, 5, 40, 1_000_000, 1_000_000])),
-                bridge_holes=draw(st.sampled_from([0, 0, 1, 3])))
+                bridge_holes=draw(st.sampled_from([0, 0, 1, 3])),
+                flying_mm=draw(st.sampled_from([0.0, 0.0, 20.0, 50.0])))
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenes())
 def test_kernel_matches_reference(sc):
-    kw = {k: sc[k] for k in ("step_mm", "neighbourhood", "adjacency", "max_iterations", "limit_mm", "bridge_holes", "zone")}
+    kw = {k: sc[k] for k in ("step_mm", "neighbourhood", "adjacency", "max_iterations", "limit_mm", "bridge_holes", "zone",
+                             "flying_mm")}
     fast = grow_region(sc["depth"], sc["seed_mask"], sc["exclude"], **kw)
     slow = reference_grow_region(sc["depth"], sc["seed_mask"], sc["exclude"], **kw)
     np.testing.assert_array_equal(fast.grown, slow.grown)
@@ -90,6 +92,30 @@ def test_chains_along_a_ramp():
     assert (r.grown[:, 1:] > 0).all()
     r = grow_region(d, seed, step_mm=50)
     assert not r.grown.any()
+
+
+def test_flying_pixels_between_an_arm_and_the_wall_are_no_bridge():
+    # procedural clip m09 (turning), kinect2_4: an arm at 2.88 m, the wall 0.28 m behind it and
+    # the mixed pixels of its silhouette in between (2949, 3048, ...) each under the 100 mm step
+    # from the next: the thesis's grow walks onto the wall (116k pixels instead of 3.8k)
+    d = np.zeros((5, 9), np.uint16)
+    d[:, :3] = 2880  # the arm
+    d[:, 3], d[:, 4], d[:, 5] = 2949, 3030, 3100  # flying pixels, 60-80 mm apart
+    d[:, 6:] = 3170  # the wall
+    seed = np.zeros_like(d, np.uint8)
+    seed[:, 0] = 1
+    thesis = grow_region(d, seed, step_mm=100)
+    assert (thesis.grown[:, 6:] > 0).all()  # the wall is taken
+    r = grow_region(d, seed, step_mm=100, flying_mm=50)
+    assert (r.grown[:, 1:4] > 0).all()  # the arm and its first mixed pixel (it grows nothing)
+    assert not r.grown[:, 4:].any()
+    slow = reference_grow_region(d, seed, step_mm=100, flying_mm=50)
+    np.testing.assert_array_equal(r.grown, slow.grown)
+    # a surface that only slopes (nearer on one side, not farther on the other) is grown whole
+    ramp = np.tile((1000 + 40 * np.arange(9)).astype(np.uint16), (5, 1))
+    assert (grow_region(ramp, seed, step_mm=100, flying_mm=50).grown[:, 1:] > 0).all()
+    with pytest.raises(DetectionError, match="flying_mm"):
+        grow_region(d, seed, flying_mm=-1.0)
 
 
 def test_four_and_eight_neighbourhoods_and_adjacency():

@@ -86,6 +86,7 @@
           adjacency: 1                # neighbour distance (px, thesis Fig. 3.17)
           max_iterations: 200000      # seeds processed before giving up (a runaway grow)
           bridge_holes: 2             # look through this many pixels without depth (0 = thesis)
+          flying_margin_mm: 50.0      # a grown pixel this far inside its neighbours' depth range grows nothing (0 = thesis)
           seed_erode_px: 5            # shrink the colour mask so every seed is on the person (px)
           table_dilate_px: 9          # grow the table mask over colour/depth lag (px) ...
           table_front_mm: 30.0        # ... but not onto what is this far in front of it (mm)

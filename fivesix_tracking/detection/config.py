@@ -171,6 +171,11 @@ class GrowingConfig:
     # Not in the thesis: a neighbour without depth is looked through, up to this many pixels
     # along its direction (dark hair returns depth only here and there). 0 = the thesis.
     bridge_holes: int = 2
+    # Not in the thesis: a grown pixel whose depth lies more than this inside its 8 neighbours'
+    # depth range (a mixed "flying" pixel on a depth edge) grows nothing, so a chain of them is
+    # not a bridge from a limb onto the wall behind it. Half the depth step: a pixel between two
+    # surfaces a step or more apart. 0 = the thesis.
+    flying_margin_mm: float = 50.0
     seed_erode_px: int = 5  # shrink the colour mask so every seed is on the person
     table_dilate_px: int = 9  # grow the table mask over colour/depth lag ...
     table_front_mm: float = 30.0  # ... but not onto what is this far in front of it (0 = thesis)
@@ -359,7 +364,7 @@ class DetectionConfig:
         return dataclasses.replace(
             c,
             colour=dataclasses.replace(c.colour, split_depth_mm=0.0, gown_join_m=0.0, seed_zone=None),
-            growing=dataclasses.replace(c.growing, bridge_holes=0, table_front_mm=0.0, table_max_height_m=None,
+            growing=dataclasses.replace(c.growing, bridge_holes=0, flying_margin_mm=0.0, table_front_mm=0.0, table_max_height_m=None,
                                         points_before_close=False, use_floor=False),
             background=dataclasses.replace(c.background, fill_holes_px=0, points_before_close=False, grow_bridge=-1,
                                            reveal_mm=0.0, use_floor=False),
@@ -490,6 +495,7 @@ def _parse_growing(key: str, d: Any, b: GrowingConfig) -> GrowingConfig:
         adjacency=_int(f"{key}.adjacency", g("adjacency"), 1, 100),
         max_iterations=_int(f"{key}.max_iterations", g("max_iterations"), 1),
         bridge_holes=_int(f"{key}.bridge_holes", g("bridge_holes"), 0, 50),
+        flying_margin_mm=_float(f"{key}.flying_margin_mm", g("flying_margin_mm"), 0.0, 10000.0),
         seed_erode_px=_odd_size(f"{key}.seed_erode_px", g("seed_erode_px")),
         table_dilate_px=_odd_size(f"{key}.table_dilate_px", g("table_dilate_px")),
         table_front_mm=_float(f"{key}.table_front_mm", g("table_front_mm"), 0.0, 10000.0),

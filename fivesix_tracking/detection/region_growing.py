@@ -12,7 +12,11 @@ grown into, and as seeds they grow nothing. At most ``max_iterations`` seeds are
 Not in the thesis, all optional: ``bridge_holes`` > 0 lets a seed look through that many
 neighbours without depth along each direction (dark hair returns depth only here and there);
 a :class:`Zone` (workcell box) excludes pixels whose 3D point lies outside it (the robot's
-reach). With both off, this is Algorithm 1 exactly.
+reach); ``flying_mm`` > 0: a grown pixel whose depth lies more than that inside the range of its
+8 neighbours' depths (some nearer, some farther: a mixed "flying" pixel on a depth edge, which a
+ToF camera returns between a limb and the wall behind it) grows nothing, so a chain of them
+(steps under ``step`` from the arm to a wall 0.3 m behind it) is not a bridge onto the wall.
+With all three off, this is Algorithm 1 exactly.
 
 :func:`reference_grow_region` is the same algorithm in plain Python, for the tests.
 
@@ -60,8 +64,27 @@ def _in_zone(zrays, zorg, zbox, y, x, d):
 
 
 @njit(cache=True)
+def _is_flying(depth, y, x, d, margin):
+    """Whether pixel (y, x) of depth ``d`` has a valid 8-neighbour nearer than ``d - margin``
+    and one farther than ``d + margin``."""
+    H, W = depth.shape
+    lo = False
+    hi = False
+    for yy in range(max(y - 1, 0), min(y + 2, H)):
+        for xx in range(max(x - 1, 0), min(x + 2, W)):
+            v = np.int64(depth[yy, xx])
+            if v == 0:
+                continue
+            if v < d - margin:
+                lo = True
+            elif v > d + margin:
+                hi = True
+    return lo and hi
+
+
+@njit(cache=True)
 def _grow_kernel(depth, seed, exclude, limit, use_limit, step, offs, max_iter, bridge, y0, y1, x0, x1, grown,
-                 zrays, zorg, zbox, use_zone):
+                 zrays, zorg, zbox, use_zone, flying):
     """Algorithm 1. Seeds are looked for in rows y0:y1, columns x0:x1 (their bounding box).
     ``bridge``: a neighbour without depth is looked through, up to this many more steps along
     its direction (0 = the thesis). Returns (iterations, saturated, bounding box of the grown
@@ -100,6 +123,8 @@ def _grow_kernel(depth, seed, exclude, limit, use_limit, step, offs, max_iter, b
         if head <= n_seeds and (ds == 0 or exclude[y, x] != 0 or (use_limit and ds >= limit[y, x])
                                 or (use_zone and not _in_zone(zrays, zorg, zbox, y, x, ds))):
             continue
+        if flying > 0 and head > n_seeds and _is_flying(depth, y, x, ds, flying):
+            continue  # a grown mixed pixel on a depth edge: it stays, but grows nothing
         for k in range(K):
             ny = y
             nx = x
@@ -201,12 +226,13 @@ def grow_region(depth: np.ndarray, seed_mask: np.ndarray, exclude: np.ndarray | 
                 step_mm: float = 100.0, neighbourhood: int = 8, adjacency: int = 1,
                 max_iterations: int = 1_000_000, limit_mm: np.ndarray | None = None,
                 bridge_holes: int = 0, zone: "Zone | None" = None,
-                seed_bbox: tuple[int, int, int, int] | None = None) -> GrowResult:
+                seed_bbox: tuple[int, int, int, int] | None = None, flying_mm: float = 0.0) -> GrowResult:
     """Algorithm 1 (see the module docstring). ``seed_mask``/``exclude``: (H, W) nonzero = set;
     ``limit_mm``: (H, W) uint16, pixels with depth >= limit are excluded (0 there = excluded);
     ``bridge_holes``: look through up to this many pixels without depth (0 = the thesis);
     ``zone``: pixels whose 3D point is outside this workcell box are excluded;
-    ``seed_bbox``: the seed mask's exact bounding box (x, y, w, h), if the caller knows it."""
+    ``seed_bbox``: the seed mask's exact bounding box (x, y, w, h), if the caller knows it;
+    ``flying_mm``: grown flying pixels grow nothing (0 = the thesis; see the module docstring)."""
     depth = check_depth(depth)
     shape = depth.shape
     seed = _mask_u8("seed_mask", seed_mask, shape)
@@ -221,6 +247,8 @@ def grow_region(depth: np.ndarray, seed_mask: np.ndarray, exclude: np.ndarray | 
         lim, use = np.ascontiguousarray(lim), True
     if not np.isfinite(step_mm) or step_mm <= 0:
         raise DetectionError(f"step_mm must be a positive number, got {step_mm!r}")
+    if not np.isfinite(flying_mm) or flying_mm < 0:
+        raise DetectionError(f"flying_mm must be a number >= 0, got {flying_mm!r}")
     grown = np.zeros(shape, dtype=np.uint8)
     sx, sy, sw, sh = cv2.boundingRect(seed) if seed_bbox is None else seed_bbox
     if max_iterations < 1 or sw == 0:
@@ -234,14 +262,16 @@ def grow_region(depth: np.ndarray, seed_mask: np.ndarray, exclude: np.ndarray | 
             raise DetectionError(f"zone rays are {zone.rays.shape[:2]}, depth is {shape}")
         zr, zo, zb, use_zone = zone.rays, zone.origin, zone.bounds, True
     it, sat, gy0, gy1, gx0, gx1 = _grow_kernel(depth, seed, excl, lim, use, float(step_mm), offs, int(max_iterations),
-                                               int(bridge_holes), sy, sy + sh, sx, sx + sw, grown, zr, zo, zb, use_zone)
+                                               int(bridge_holes), sy, sy + sh, sx, sx + sw, grown, zr, zo, zb, use_zone,
+                                               float(flying_mm))
     x0, y0 = min(sx, gx0), min(sy, gy0)
     x1, y1 = max(sx + sw, gx1), max(sy + sh, gy1)
     return GrowResult(grown, int(it), bool(sat), (x0, y0, x1 - x0, y1 - y0))
 
 
 def reference_grow_region(depth, seed_mask, exclude=None, *, step_mm=100.0, neighbourhood=8, adjacency=1,
-                          max_iterations=1_000_000, limit_mm=None, bridge_holes=0, zone=None) -> GrowResult:
+                          max_iterations=1_000_000, limit_mm=None, bridge_holes=0, zone=None,
+                          flying_mm=0.0) -> GrowResult:
     """Algorithm 1 literally, in Python (slow; for the tests). Same semantics as grow_region."""
     depth = np.asarray(depth)
     H, W = depth.shape
@@ -272,6 +302,11 @@ def reference_grow_region(depth, seed_mask, exclude=None, *, step_mm=100.0, neig
         ds = dm[cy, cx]
         if ds == 0:
             continue
+        if flying_mm > 0 and new_mask[cy, cx]:  # a grown pixel between nearer and farther neighbours
+            nb = depth[max(cy - 1, 0):cy + 2, max(cx - 1, 0):cx + 2].astype(np.int64)
+            nb = nb[nb != 0]
+            if np.any(nb < int(depth[cy, cx]) - flying_mm) and np.any(nb > int(depth[cy, cx]) + flying_mm):
+                continue
         neighbours = []
         for dy, dx in offs:
             n = (cy, cx)
@@ -431,7 +466,8 @@ def grow_from_colour(depth: np.ndarray, seeds: ColourSeeds, cfg: GrowingConfig =
         excl[max(r1, r0):] = 255
     res = grow_region(depth, seed, excl, step_mm=cfg.depth_step_mm, neighbourhood=cfg.neighbourhood,
                       adjacency=cfg.adjacency, max_iterations=cfg.max_iterations, limit_mm=limit_mm,
-                      bridge_holes=cfg.bridge_holes, seed_bbox=None if win is None else bounding_rect(seed, win))
+                      bridge_holes=cfg.bridge_holes, seed_bbox=None if win is None else bounding_rect(seed, win),
+                      flying_mm=cfg.flying_margin_mm)
     pre = cv2.bitwise_or(seed, res.grown)
     mask = close(pre, cfg.close_px, res.bbox)
     if ex is not None:  # both are fresh arrays, zero outside the closing's ROI
