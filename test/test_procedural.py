@@ -110,6 +110,16 @@ def test_categories_do_what_they_say(clips):
     assert np.abs(np.diff(q[:, P.RY])).sum() > 0.5
 
 
+def test_every_clip_of_the_dataset_moves():
+    # m30_reach_across (1.60 m, broad) once never left its rest pose: every path from hanging
+    # hands to across the body swept through the table top
+    for spec in SPECS:
+        m = P.procedural_motion(spec)
+        _, j, _ = _sampled(m, 10.0)
+        path = np.linalg.norm(np.diff(j[:, [R_WRIST, L_WRIST]], axis=0), axis=-1).sum(axis=0)
+        assert path.max() > 0.25, (spec.name, path)  # "still" clips: 0.4 m and more
+
+
 def test_seeded_reproducibility():
     a = P.procedural_motion(SPECS[3])
     b = P.procedural_motion(SPECS[3])

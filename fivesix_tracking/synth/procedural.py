@@ -442,23 +442,30 @@ class _Script:
 
     def reach(self, q1: np.ndarray, v: float, hold: float = 0.0) -> bool:
         """:meth:`move` to ``q1``, or, when the direct path is blocked (a hanging hand would
-        sweep through the table edge), by way of the arms lifted with the elbows bent."""
+        sweep through the table edge), by way of the arms lifted with the elbows bent: in the
+        target's plane, or else in their own plane (the forearms raised beside the trunk, as a
+        short person at the table lifts the hands before reaching across it: without it clip
+        m30, 1.60 m, never left its rest pose)."""
         if self.move(q1, v, hold):
             return True
-        mid = q1.copy()
-        for arm in (R_ARM, L_ARM):
-            if np.any(q1[arm] != self.q[arm]):
-                mid[arm][ELEV] = min(max(self.q[arm][ELEV], q1[arm][ELEV], 35.0), float(max_elevation(q1[arm][PLANE])))
-                mid[arm][FLEX] = 110.0
-                mid[arm][ROT] = float(np.clip(q1[arm][ROT], 0.0, ROT_RANGE[1]))
-        if pose_problems(self.s, mid[None])[0]:
-            return False
-        n = len(self.segments)
-        t, q, ph = self.t, self.q.copy(), self.phase
-        if self.move(mid, v) and self.move(q1, v, hold):
-            return True
-        del self.segments[n:]  # undo the half-made path
-        self.t, self.q, self.phase = t, q, ph
+        for own in (False, True):
+            mid = q1.copy()
+            for arm in (R_ARM, L_ARM):
+                if np.any(q1[arm] != self.q[arm]):
+                    if own:
+                        mid[arm][PLANE] = self.q[arm][PLANE]
+                    mid[arm][ELEV] = min(max(self.q[arm][ELEV], q1[arm][ELEV], 35.0),
+                                         float(max_elevation(mid[arm][PLANE])))
+                    mid[arm][FLEX] = 110.0
+                    mid[arm][ROT] = float(np.clip(q1[arm][ROT], 0.0, ROT_RANGE[1]))
+            if pose_problems(self.s, mid[None])[0]:
+                continue
+            n = len(self.segments)
+            t, q, ph = self.t, self.q.copy(), self.phase
+            if self.move(mid, v) and self.move(q1, v, hold):
+                return True
+            del self.segments[n:]  # undo the half-made path
+            self.t, self.q, self.phase = t, q, ph
         return False
 
     def hold(self, dur: float) -> None:
