@@ -271,7 +271,8 @@ def _bag_run(prefix, tmp_path, args, synth_dir):
     t0 = min(c.clock.sec + c.clock.nanosec * 1e-9 for c in clock)  # the bag's first message
     # the player waited for every segmenter: the bag's first frames are tracked, not lost to
     # discovery (a loaded machine may drop a late frame, never shift one)
-    assert len(t) >= FRAMES // 2 and t.min() - t0 < 0.5, (t - t0, text[-4000:])
+    last = [m.data for m in status if '"heartbeat": true' not in m.data][-2:]  # what the tracker said last
+    assert len(t) >= FRAMES // 2 and t.min() - t0 < 0.5, (t - t0, last, text[-4000:])
     assert_one_output_a_frame(t)
     # on the bag's clock: the latency is the graph's, not months (the bag's stamps against
     # today's wall clock, clamped to max_latency, made the envelope metres wide)
