@@ -227,21 +227,15 @@ def bag_params(bag: Path, params_file: Path | None) -> dict[str, list[tuple[str,
     """Per node (spec name, ``"*"`` = every node) the parameters a bag replay needs: the bag's
     time on ``/clock`` and ``use_sim_time`` everywhere (latency and prediction against the
     recorded stamps, not today's clock: a year-old stamp against the wall clock is clamped to
-    the tracker's ``max_latency``), the player waiting for every segmenter's camera_info, and
-    for fusion and the tracker to take their inputs, before it plays (else the first second is
-    lost to discovery and warm-up), and, for a ``fivesix synth``
+    the tracker's ``max_latency``), the player waiting for every segmenter's camera_info before
+    it plays (else the first second is lost to discovery), and, for a ``fivesix synth``
     directory (a ``body.yaml`` beside the bag) replayed with its own ``workcell.yaml`` or with a
     params file that gives no body, the tracker's ``body_config`` from that ``body.yaml`` (the
     seed profile needs one)."""
     infos = [f"/{b}/sd/camera_info" for b in _base_names(params_file)]  # every segmenter takes its camera_info
-    # and the next stages listen: fusion takes every segmenter's cloud, the tracker the fused one
-    # (each subscribes once its kernels are warm; on a loaded machine the tracker's warm-up
-    # outlasted a 2.4 s bag: no joints at all in one run)
-    downstream = [f"/{b}/person/points" for b in _base_names(params_file)] + ["/fivesix/person/points"]
     out: dict[str, list[tuple[str, Any]]] = {
         "*": [("use_sim_time", True)],
-        "player": [("publish_clock", True), ("wait_for_subscribers", 1), ("wait_topics", infos),
-                   ("wait_downstream", downstream)]}
+        "player": [("publish_clock", True), ("wait_for_subscribers", 1), ("wait_topics", infos)]}
     body = bag.parent / "body.yaml"
     own = params_file is not None and params_file.resolve() == (bag.parent / "workcell.yaml").resolve()
     if body.is_file() and (own or not _tracker_sets_body(params_file)):

@@ -123,29 +123,6 @@ def test_loop_and_start_offset(bag, recorded, tmp_path):
     assert "Traceback" not in player.stderr
 
 
-def test_waits_for_the_downstream_stages(bag, recorded, tmp_path):
-    # the bag's topics have their subscribers; the next stage's topic (the fused cloud the
-    # tracker takes) has none yet: nothing is played until a node subscribes to it
-    from sensor_msgs.msg import PointCloud2
-
-    depth = "/kinect2_1/sd/image_depth_rect"
-    with Probe() as probe:
-        subscribe_all(probe, recorded)
-        player = start_player(bag, tmp_path, "-p", "wait_downstream:=['/fivesix/person/points']")
-        try:
-            probe.spin_until(lambda: "waiting for 1 subscriber(s) on 1 topic(s) downstream" in player.stderr
-                             or player.poll() is not None, timeout=20, what="the player to wait downstream")
-            assert player.poll() is None and not probe.received[depth], player.stderr
-            probe.node.create_subscription(PointCloud2, "/fivesix/person/points", lambda m: None, 1)
-            probe.spin_until(lambda: player.poll() is not None, what="the player to finish its bag")
-            assert player.poll() == 0, player.stderr
-            probe.spin_until(lambda: len(probe.received[depth]) >= len(recorded[depth]["stamps"]), timeout=10,
-                             what="the bag's depth images")
-        finally:
-            player.close()
-    assert "Traceback" not in player.stderr
-
-
 @pytest.mark.parametrize("case", ["missing", "corrupt", "cli"])
 def test_bad_bag_is_one_clear_line(tmp_path, case):
     if case == "corrupt":

@@ -21,10 +21,6 @@ Parameters (all read-only):
                                 subscriptions (0: do not wait)
 ``wait_topics``   string[] []   the topics ``wait_for_subscribers`` looks at (empty: every
                                 played topic; ones the bag lacks are ignored)
-``wait_downstream`` string[] [] topics the player does not play that must also have
-                                ``wait_for_subscribers`` subscriptions before it plays (the
-                                next stages: each segmenter's cloud taken by fusion, the fused
-                                cloud by the tracker; a node subscribes once its kernels are warm)
 ``delay``         double 0.0    then wait this many seconds more
 ``max_lag``       double 0.0    skip a sensor message (``/kinect2_*/sd/*``) due more than this
                                 long ago (wall s; 0: never): on a saturated machine the player
@@ -84,26 +80,11 @@ PARAMS = (
           check=lambda v: v >= 0, expected="an integer >= 0"),
     Param("wait_topics", [], "the topics wait_for_subscribers counts (empty: every played topic)",
           type=Parameter.Type.STRING_ARRAY),
-    Param("wait_downstream", [], "topics not played that must also have wait_for_subscribers subscriptions "
-          "(the next stages of the graph)", type=Parameter.Type.STRING_ARRAY),
     Param("delay", 0.0, "seconds to wait before playing (after wait_for_subscribers)",
           check=lambda v: v >= 0, expected="seconds >= 0"),
     Param("max_lag", 0.0, "a camera message due more than this long ago (wall s) is skipped, as a camera "
           "drops the frames its host cannot take (0: never skip)", check=lambda v: v >= 0, expected="seconds >= 0"),
 )
-
-
-class _Downstream:
-    """A topic of the graph the player does not publish, counted as wait_for_subscribers counts
-    its own publishers' subscriptions (the graph API's subscriber count)."""
-
-    def __init__(self, node: Any, topic: str) -> None:
-        self.node = node
-        self.topic_name = topic
-
-    def get_subscription_count(self) -> int:
-        """The subscriptions on the topic anywhere in the graph."""
-        return self.node.count_subscribers(self.topic_name)
 
 
 def message_class(msgtype: str) -> Any:
@@ -193,9 +174,6 @@ class PlayerNode(FivesixNode):
                 self.get_logger().warning(f"none of wait_topics {list(p.wait_topics)} is played: not waiting")
             if not wait_for_subscribers(pubs, p.wait_for_subscribers, self._stop,
                                         self.get_logger().info):
-                return
-            if not wait_for_subscribers([_Downstream(self, t) for t in p.wait_downstream], p.wait_for_subscribers,
-                                        self._stop, self.get_logger().info, " downstream"):
                 return
             if p.delay > 0 and self._stop.wait(p.delay):
                 return
