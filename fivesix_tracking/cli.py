@@ -63,6 +63,9 @@ def cmd_synth(args: argparse.Namespace) -> int:
     except (DatasetError, RigError, ValueError, FileNotFoundError) as e:
         print(f"fivesix synth: {e}", file=sys.stderr)
         return 2
+    if args.jpeg_quality is not None and (not args.compressed or not 1 <= args.jpeg_quality <= 100):
+        print("fivesix synth: --jpeg-quality takes 1-100, with --compressed", file=sys.stderr)
+        return 2
     for seq in seqs:  # --realism (synth.realism)
         seq.realism = args.realism
     out = Path(args.out)
@@ -78,14 +81,14 @@ def cmd_synth(args: argparse.Namespace) -> int:
             return 2
         wc = Workcell(seq, rig)
         s = write_sequence(wc, target, points=not args.no_points and not (args.dataset and not args.points),
-                           progress=_progress(seq.name))
+                           progress=_progress(seq.name), compressed=args.compressed, jpeg_quality=args.jpeg_quality)
         if hasattr(seq.motion, "write_csv"):  # a procedural clip: its motion as a motion CSV too
             seq.motion.write_csv(target / "motion.csv")
         summaries.append(s)
         if not args.json:
             mb = s["bag_bytes"] / 1e6
-            print(f"{seq.name}: {s['frames']} frames -> {target} ({mb:.1f} MB, "
-                  f"render {s['render_ms_per_frame']:.0f} ms/frame)")
+            print(f"{seq.name}: {s['frames']} frames -> {target} ({mb:.1f} MB, {s['layout']} camera topics "
+                  f"{s['camera_bytes'] / 1e6:.1f} MB before zstd, render {s['render_ms_per_frame']:.0f} ms/frame)")
     if args.json:
         print(json.dumps(summaries if args.dataset else summaries[0], indent=1))
     return 0
@@ -373,6 +376,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--frames", type=int, help="render at most this many frames")
     s.add_argument("--no-points", action="store_true", help="leave out sd/points (7 MB a camera frame)")
     s.add_argument("--points", action="store_true", help="with --dataset: include sd/points")
+    s.add_argument("--compressed", action="store_true",
+                   help="depth and colour as image_transport records them: sd/image_depth_rect/compressedDepth "
+                        "(16-bit PNG, lossless) and sd/image_color_rect/compressed (JPEG)")
+    s.add_argument("--jpeg-quality", type=int, metavar="Q", help="with --compressed: colour JPEG quality 1-100 "
+                   "(default 95, image_transport's)")
     s.add_argument("--body", choices=BODIES, help="the person: skinned mesh or capsules (default: the dataset's)")
     s.add_argument("--json", action="store_true")
     s.add_argument("--realism", choices=sorted(LEVELS),

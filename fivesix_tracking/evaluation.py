@@ -467,15 +467,20 @@ def detection_scores_bag(seq_dir, cameras=None, warn=None) -> list[dict]:
     scorer = DetectionScorer(truth, keep=None)
     gt: dict[tuple[str, int], dict] = {}
     intr: dict[str, Any] = {}
+    from .bag.layout import DEPTH, INFO, camera_streams
+
     with open_bag(bag) as r:
-        for rec in r.messages():
+        streams = {t: ct for t, ct in camera_streams(r.topics).items() if ct.stream in (DEPTH, INFO)}
+        wanted = sorted(set(streams) | {t for t in r.topics if t.startswith("/groundtruth/")})
+        for rec in r.messages(wanted):
             p = rec.topic.strip("/").split("/")
+            ct = streams.get(rec.topic)
             if p[0] == "groundtruth" and len(p) == 3:
                 gt.setdefault((p[1], rec.stamp_ns), {})[p[2]] = rec.payload
-            elif len(p) == 3 and p[2] == "image_depth_rect":
-                gt.setdefault((p[0], rec.stamp_ns), {})["published"] = rec.payload
-            elif len(p) == 3 and p[2] == "camera_info":
-                intr[p[0]] = rec.payload
+            elif ct is not None and ct.stream == DEPTH:  # raw or compressedDepth (decoded: lossless)
+                gt.setdefault((ct.camera, rec.stamp_ns), {})["published"] = rec.payload
+            elif ct is not None and ct.stream == INFO:
+                intr[ct.camera] = rec.payload
     for (cam, stamp), g in gt.items():
         if "labels" in g and "published" in g and cam in intr:
             scorer.add_gt(cam, stamp, g["labels"], g["published"], g.get("depth"), intr[cam])

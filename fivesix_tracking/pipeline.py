@@ -154,14 +154,16 @@ def events_from_frames(frames: Iterable, *, points: bool = False) -> Iterator[Ev
 
 
 def events_from_bag(path) -> Iterator[Event]:
-    """Events of a rosbag2 directory written by ``fivesix synth`` or recorded from the drivers."""
+    """Events of a rosbag2 directory written by ``fivesix synth`` or recorded from the drivers,
+    raw or in image_transport's compressed layout (the layout read from the bag's topics:
+    :func:`~fivesix_tracking.bag.layout.camera_streams`; compressed images decoded by the reader)."""
+    from .bag.layout import camera_streams
     from .bag.reader import open_bag
 
     with open_bag(path) as r:
-        for rec in r.messages():
-            parts = rec.topic.strip("/").split("/")
-            if len(parts) != 3 or parts[1] != "sd":
-                continue
-            stream = {"image_depth_rect": DEPTH, "image_color_rect": COLOUR, "camera_info": INFO}.get(parts[2])
-            if stream is not None:
-                yield Event(rec.log_ns, parts[0], stream, rec.stamp_ns, rec.payload)
+        streams = {t: ct for t, ct in camera_streams(r.topics).items() if ct.stream in (DEPTH, COLOUR, INFO)}
+        if not streams:
+            return
+        for rec in r.messages(sorted(streams)):
+            ct = streams[rec.topic]
+            yield Event(rec.log_ns, ct.camera, ct.stream, rec.stamp_ns, rec.payload)

@@ -449,3 +449,54 @@ def test_image_array_variants() -> None:
     one = image_array(SimpleNamespace(height=1, width=1, encoding="mono8", is_bigendian=0,
                                       step=1, data=b"\x07"))
     assert one.shape == (1, 1) and one.dtype == np.uint8 and one[0, 0] == 7
+
+
+def test_compressed_layout_written_and_read_back(tmp_path: Path, frames: list[CameraFrame]) -> None:
+    """``compressed=True``: depth and colour as image_transport records them (CompressedImage on
+    .../compressedDepth and .../compressed); the reader decodes them: depth identical, colour
+    within JPEG's loss; camera_info, points and ground truth as in the raw layout."""
+    path = _write(tmp_path / "compressed", frames, compressed=True)
+    raw_path = _write(tmp_path / "raw", frames)
+    with open_bag(path) as bag:
+        types = {t: ty for t, (ty, _) in bag.topics.items()}
+        got = {}
+        for rec in bag.messages():
+            got.setdefault(rec.topic, []).append(rec)
+    assert types["/kinect2_1/sd/image_depth_rect/compressedDepth"] == "sensor_msgs/msg/CompressedImage"
+    assert types["/kinect2_1/sd/image_color_rect/compressed"] == "sensor_msgs/msg/CompressedImage"
+    assert "/kinect2_1/sd/image_depth_rect" not in types and "/kinect2_1/sd/image_color_rect" not in types
+    with open_bag(raw_path) as bag:
+        raw_types = bag.topics
+        want = {rec.topic: rec for rec in bag.messages()}  # the last of each topic
+    renamed = {t.replace("/compressedDepth", "").replace("/compressed", "") for t in types}
+    assert renamed == set(raw_types)
+    for t, recs in got.items():
+        base = t.replace("/compressedDepth", "").replace("/compressed", "")
+        assert len(recs) == raw_types[base][1], t
+        last, ref = recs[-1], want[base]
+        assert (last.log_ns, last.stamp_ns) == (ref.log_ns, ref.stamp_ns), t
+        if t.endswith("/compressedDepth") or base == t and isinstance(ref.payload, np.ndarray):
+            np.testing.assert_array_equal(last.payload, ref.payload, err_msg=t)  # lossless
+        elif t.endswith("/compressed"):
+            assert last.payload.shape == ref.payload.shape and last.payload.dtype == np.uint8
+    with Reader(path) as r:  # the format strings as image_transport writes them
+        fmts = {c.topic: TS.deserialize_cdr(raw, c.msgtype).format for c, _, raw in r.messages()
+                if c.msgtype == "sensor_msgs/msg/CompressedImage"}
+    assert fmts["/kinect2_3/sd/image_depth_rect/compressedDepth"] == "16UC1; compressedDepth png"
+    assert fmts["/kinect2_3/sd/image_color_rect/compressed"] == "bgr8; jpeg compressed bgr8"
+
+
+def test_undecodable_compressed_image_names_topic(tmp_path: Path) -> None:
+    path = tmp_path / "bad_png"
+    CompressedImage = TS.types["sensor_msgs/msg/CompressedImage"]
+    Header = TS.types["std_msgs/msg/Header"]
+    Time = TS.types["builtin_interfaces/msg/Time"]
+    msg = CompressedImage(header=Header(stamp=Time(sec=1, nanosec=0), frame_id="f"),
+                          format="16UC1; compressedDepth png", data=np.zeros(8, np.uint8))
+    topic = "/kinect2_1/sd/image_depth_rect/compressedDepth"
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection(topic, "sensor_msgs/msg/CompressedImage", typestore=TS)
+        w.write(conn, 5, TS.serialize_cdr(msg, "sensor_msgs/msg/CompressedImage"))
+    with open_bag(path) as bag:
+        with pytest.raises(BagReadError, match=f"^{topic}: format '16UC1; compressedDepth png': truncated: 8 bytes"):
+            list(bag.messages())

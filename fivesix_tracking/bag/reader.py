@@ -5,6 +5,9 @@ payload)``:
 
 * ``sensor_msgs/msg/Image``: a numpy array, 16UC1/mono16 -> (H, W) uint16, mono8/8UC1 -> (H, W)
   uint8, bgr8/8UC3 -> (H, W, 3) uint8 (rgb8 is returned in bgr order too);
+* ``sensor_msgs/msg/CompressedImage`` (image_transport's ``compressed`` / ``compressedDepth``,
+  :mod:`fivesix_tracking.compressed_image`): the decoded pixels, compressedDepth -> (H, W) uint16
+  millimetres (32FC1 metres converted), compressed colour -> (H, W, 3) uint8 bgr;
 * ``sensor_msgs/msg/CameraInfo``: an :class:`~fivesix_tracking.camera.Intrinsics` (from K);
 * ``sensor_msgs/msg/PointCloud2``: xyz float32, (H, W, 3) when organised (height > 1), else
   (N, 3);
@@ -25,9 +28,11 @@ from rosbags.rosbag2 import Reader, ReaderError
 from rosbags.typesys import Stores, get_typestore
 
 from ..camera import Intrinsics, intrinsics_from_camera_info
+from ..compressed_image import CompressedImageError, decode_compressed, depth_millimetres
 from ..pointcloud import FLOAT32, PointCloudError, unpack_xyz
 
 IMAGE = "sensor_msgs/msg/Image"
+COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"
 CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
 POINT_CLOUD2 = "sensor_msgs/msg/PointCloud2"
 
@@ -105,6 +110,20 @@ def image_array(msg: Any, topic: str = "?") -> np.ndarray:
     return arr
 
 
+def compressed_array(msg: Any, topic: str = "?") -> np.ndarray:
+    """The pixels of a (rosbags or rclpy) sensor_msgs/CompressedImage: compressedDepth ->
+    (H, W) uint16 mm, compressed colour -> (H, W, 3) uint8 bgr.
+
+    Raises:
+        BagReadError: the payload does not decode (naming the topic and what is wrong).
+    """
+    try:
+        arr, encoding = decode_compressed(msg.format, msg.data)
+    except CompressedImageError as exc:
+        raise BagReadError(f"{topic}: {exc}") from None
+    return depth_millimetres(arr, encoding)
+
+
 def camera_info_intrinsics(msg: Any) -> Intrinsics:
     """Intrinsics from a sensor_msgs/CameraInfo's K, width, height and D (if 5 long).
 
@@ -146,10 +165,13 @@ def decode(msgtype: str, msg: Any, topic: str = "?") -> Any:
     """The payload of a deserialised message (see the module docstring).
 
     Raises:
-        BagReadError: as :func:`image_array`, :func:`camera_info_intrinsics`, :func:`cloud_xyz`.
+        BagReadError: as :func:`image_array`, :func:`compressed_array`, :func:`camera_info_intrinsics`,
+            :func:`cloud_xyz`.
     """
     if msgtype == IMAGE:
         return image_array(msg, topic)
+    if msgtype == COMPRESSED_IMAGE:
+        return compressed_array(msg, topic)
     if msgtype == CAMERA_INFO:
         try:
             return camera_info_intrinsics(msg)

@@ -13,6 +13,12 @@ topic                        type                       stream time   QoS offere
 ``/groundtruth/B/depth``     sensor_msgs/Image 16UC1    depth_time    reliable, keep last 10
 ===========================  =========================  ============  =====================
 
+With ``compressed=True`` the two camera images go as people record them, through
+image_transport (:mod:`fivesix_tracking.compressed_image`; :mod:`.layout`): depth as
+``sensor_msgs/CompressedImage`` ``16UC1; compressedDepth png`` on ``/B/sd/image_depth_rect/compressedDepth``
+(lossless), colour as ``bgr8; jpeg compressed bgr8`` on ``/B/sd/image_color_rect/compressed``; the
+other topics as above (ground truth stays raw: it is not what a recording holds).
+
 Header stamps are ``StreamTime.stamp_ns``; bag log times are ``StreamTime.recv_ns``; a stream
 whose time is ``None`` is not written. "Sensor data" is rclpy's ``qos_profile_sensor_data``
 (best effort, keep last 5, volatile), stored as rosbag2 metadata version 9 expects.
@@ -38,7 +44,9 @@ from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlu
 from rosbags.typesys import Stores, get_typestore
 
 from ..camera import Intrinsics, deproject
+from ..compressed_image import JPEG_QUALITY, CompressedImageError, encode_colour, encode_depth
 from ..pointcloud import organised_fields, pack_organised
+from .layout import COLOUR, COMPRESSED, DEPTH, RAW, camera_topic
 
 if TYPE_CHECKING:
     from rosbags.interfaces import Connection
@@ -47,6 +55,7 @@ if TYPE_CHECKING:
     from ..frames import CameraFrame, StreamTime
 
 IMAGE = "sensor_msgs/msg/Image"
+COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"
 CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
 POINT_CLOUD2 = "sensor_msgs/msg/PointCloud2"
 
@@ -84,17 +93,18 @@ class CameraTopics(NamedTuple):
     true_depth: str = ""
 
     @classmethod
-    def for_camera(cls, base: str) -> "CameraTopics":
-        """Topics of the camera with base name ``base`` (e.g. ``kinect2_1``).
+    def for_camera(cls, base: str, transport: str = RAW) -> "CameraTopics":
+        """Topics of the camera with base name ``base`` (e.g. ``kinect2_1``); ``transport``
+        ``compressed``: depth and colour are image_transport's compressed topics (:mod:`.layout`).
 
         Raises:
-            ValueError: ``base`` is empty or contains a slash.
+            ValueError: ``base`` is empty or contains a slash, or an unknown transport.
         """
         if not base or "/" in base:
             raise ValueError(f"camera base name must be a plain name, got {base!r}")
         return cls(
-            depth=f"/{base}/sd/image_depth_rect",
-            color=f"/{base}/sd/image_color_rect",
+            depth=camera_topic(base, DEPTH, transport),
+            color=camera_topic(base, COLOUR, transport),
             camera_info=f"/{base}/sd/camera_info",
             points=f"/{base}/sd/points",
             labels=f"/groundtruth/{base}/labels",
@@ -134,6 +144,9 @@ class SynthBagWriter:
         points: write ``/B/sd/points``; ``False`` leaves that topic out entirely.
         custom_data: string pairs stored in metadata.yaml's ``custom_data`` (e.g. scenario, seed).
         typestore: rosbags typestore; default ROS 2 Jazzy.
+        compressed: write depth and colour in image_transport's compressed layout (see the
+            module docstring) instead of raw Images.
+        jpeg_quality: the colour JPEG's quality (1-100; image_transport's default 95).
 
     Raises:
         BagWriteError: the path exists and is not an empty directory, or cannot be created.
@@ -147,10 +160,17 @@ class SynthBagWriter:
         points: bool = True,
         custom_data: Mapping[str, str] | None = None,
         typestore: Typestore | None = None,
+        compressed: bool = False,
+        jpeg_quality: int = JPEG_QUALITY,
     ) -> None:
         self.path = Path(path)
         self.compress = compress
         self.points = points
+        self.transport = COMPRESSED if compressed else RAW
+        if not 1 <= int(jpeg_quality) <= 100:
+            raise BagWriteError(f"{self.path}: jpeg_quality must be 1-100, got {jpeg_quality}")
+        self.jpeg_quality = int(jpeg_quality)
+        self._topic_bytes: dict[str, int] = {}
         self._custom = dict(custom_data or {})
         self._ts = typestore if typestore is not None else get_typestore(Stores.ROS2_JAZZY)
         self._writer: Writer | None = None
@@ -161,6 +181,7 @@ class SynthBagWriter:
         self._topics: dict[str, CameraTopics] = {}
         t = self._ts.types
         self._Image = t[IMAGE]
+        self._CompressedImage = t[COMPRESSED_IMAGE]
         self._CameraInfo = t[CAMERA_INFO]
         self._PointCloud2 = t[POINT_CLOUD2]
         self._PointField = t["sensor_msgs/msg/PointField"]
@@ -242,6 +263,11 @@ class SynthBagWriter:
         """Serialised (CDR, before compression) bytes written so far."""
         return self._bytes
 
+    @property
+    def bytes_by_topic(self) -> dict[str, int]:
+        """Serialised (CDR, before the storage's zstd) bytes written so far, per topic."""
+        return dict(self._topic_bytes)
+
     # ---------------------------------------------------------------- writing
     def write_frame(self, frame: CameraFrame) -> int:
         """Write every stream of ``frame`` whose time is not ``None``.
@@ -264,7 +290,7 @@ class SynthBagWriter:
         topics = self._topics.get(frame.camera)
         if topics is None:
             try:
-                topics = CameraTopics.for_camera(frame.camera)
+                topics = CameraTopics.for_camera(frame.camera, self.transport)
             except ValueError as exc:
                 raise BagWriteError(f"{self.path}: {exc}") from exc
             self._topics[frame.camera] = topics
@@ -275,7 +301,11 @@ class SynthBagWriter:
         if frame.depth_time is not None:
             t = frame.depth_time
             header = self._header(t, frame.frame_id, topics.depth)
-            self._write(topics.depth, IMAGE, self._image(header, depth, "16UC1"), t, SENSOR_QOS)
+            if self.transport == COMPRESSED:
+                self._write(topics.depth, COMPRESSED_IMAGE, self._compressed(header, depth, topics.depth), t,
+                            SENSOR_QOS)
+            else:
+                self._write(topics.depth, IMAGE, self._image(header, depth, "16UC1"), t, SENSOR_QOS)
             self._write(
                 topics.camera_info, CAMERA_INFO, self._camera_info(header, intr), t, SENSOR_QOS
             )
@@ -293,7 +323,11 @@ class SynthBagWriter:
             if frame.color_time is not None:
                 t = frame.color_time
                 header = self._header(t, frame.frame_id, topics.color)
-                self._write(topics.color, IMAGE, self._image(header, color, "bgr8"), t, SENSOR_QOS)
+                if self.transport == COMPRESSED:
+                    self._write(topics.color, COMPRESSED_IMAGE, self._compressed(header, color, topics.color), t,
+                                SENSOR_QOS)
+                else:
+                    self._write(topics.color, IMAGE, self._image(header, color, "bgr8"), t, SENSOR_QOS)
                 n += 1
             if self.points and frame.points_time is not None:
                 t = frame.points_time
@@ -345,6 +379,15 @@ class SynthBagWriter:
             data=arr.astype(arr.dtype.newbyteorder("<"), copy=False).reshape(-1).view(np.uint8),
         )
 
+    def _compressed(self, header: Any, arr: np.ndarray, topic: str) -> Any:
+        """image_transport's CompressedImage of a depth (uint16) or colour (bgr8) image."""
+        try:
+            fmt, data = (encode_depth(arr) if arr.ndim == 2 else
+                         encode_colour(arr, "jpeg", quality=self.jpeg_quality))
+        except CompressedImageError as exc:
+            raise BagWriteError(f"{self.path}: {topic}: {exc}") from exc
+        return self._CompressedImage(header=header, format=fmt, data=np.frombuffer(data, np.uint8))
+
     def _camera_info(self, header: Any, intr: Intrinsics) -> Any:
         k = np.array([intr.fx, 0.0, intr.cx, 0.0, intr.fy, intr.cy, 0.0, 0.0, 1.0])
         p = np.array([intr.fx, 0.0, intr.cx, 0.0, 0.0, intr.fy, intr.cy, 0.0, 0.0, 0.0, 1.0, 0.0])
@@ -393,3 +436,4 @@ class SynthBagWriter:
             raise BagWriteError(f"{self.path}: {topic}: cannot write: {exc}") from exc
         self._counts[topic] += 1
         self._bytes += len(raw)
+        self._topic_bytes[topic] = self._topic_bytes.get(topic, 0) + len(raw)

@@ -41,6 +41,11 @@ def image(data: bytes, topic: str) -> wire.Image:
     return parse(wire.parse_image, data, topic)
 
 
+def compressed_image(data: bytes, topic: str) -> wire.CompressedImage:
+    """A serialized sensor_msgs/CompressedImage (:func:`parse`)."""
+    return parse(wire.parse_compressed_image, data, topic)
+
+
 def camera_info(data: bytes, topic: str) -> wire.CameraInfo:
     """A serialized sensor_msgs/CameraInfo (:func:`parse`)."""
     return parse(wire.parse_camera_info, data, topic)

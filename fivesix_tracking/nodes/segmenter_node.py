@@ -9,7 +9,11 @@ on each synced set, as :mod:`fivesix_tracking.pipeline` does offline.
 topic                               type                               stamp        QoS
 ==================================  =================================  ===========  ===========
 in  ``/B/sd/image_depth_rect``      Image 16UC1 (mm)                   -            sensor data
+    (``.../compressedDepth``)       (transport compressed:
+                                    CompressedImage 16UC1 PNG)
 in  ``/B/sd/image_color_rect``      Image bgr8 (colour mode only)      -            sensor data
+    (``.../compressed``)            (transport compressed:
+                                    CompressedImage JPEG/PNG)
 in  ``/B/sd/camera_info``           CameraInfo                         -            sensor data
 in  ``/B/sd/points`` (use_points)   PointCloud2 organised              -            sensor data
 out ``/B/person/points``            PointCloud2 xyz float32, (N, 3),   the depth    reliable
@@ -26,7 +30,8 @@ person still publishes an empty cloud, so fusion knows the camera is alive.
 Parameters: ``camera`` (the camera's name in the table; the launcher passes it), the camera table
 (``/**`` block of the params file), and ``segmenter.*`` (in the ``/**`` block too, since every
 ``segmenter_<camera>`` node reads it; a ``segmenter_<camera>:`` block after it overrides values
-for one camera): ``segmenter.use_points``, ``segmenter.publish_mask``, ``segmenter.queue_size``,
+for one camera): ``segmenter.transport``, ``segmenter.use_points``, ``segmenter.publish_mask``,
+``segmenter.queue_size``,
 ``segmenter.max_interval`` (s), ``segmenter.inter_message_lower_bound`` (s: without it, the
 ApproximateTime policy can only prove a set best when the next frame arrives, one frame period
 of latency), ``segmenter.diagnostics_period`` (s), ``segmenter.log_throttle``
@@ -36,6 +41,15 @@ of latency), ``segmenter.diagnostics_period`` (s), ``segmenter.log_throttle``
 so a workcell box is 6 numbers ``[xmin, xmax, ymin, ymax, zmin, zmax]`` and ``.nan`` (or
 ``[.nan]``) switches an optional value off. A wrong value, or a key no node knows, ends the node
 at start-up with the key's name and what was expected.
+
+``segmenter.transport`` is image_transport's transport of the two images: ``raw`` (the default,
+Images) or ``compressed``, as workcell bags are usually recorded (iai_kinect2 and image_transport
+names: depth on ``/B/sd/image_depth_rect/compressedDepth``, 16UC1 PNG after the 12-byte
+compressedDepth header, 32FC1 converted to mm; colour on ``/B/sd/image_color_rect/compressed``,
+JPEG or PNG; :mod:`fivesix_tracking.compressed_image`). kinect2_bridge's own compressed depth
+topic is ``.../image_depth_rect/compressed``: remap it onto ``.../compressedDepth``. A payload
+that does not decode is dropped as any bad message is (below); ``decode_ms_mean`` in
+``/diagnostics`` is the decoding's time per image.
 
 Segmentation runs in a worker thread on the newest synced set (:class:`LatestWorker`): a set
 that arrives while the previous one is still being segmented replaces the one waiting
@@ -50,6 +64,8 @@ Bad input never ends the node: bytes that do not decode as the message (truncate
 beyond the buffer), a wrong encoding or size, truncated image data, a camera_info
 with an invalid K (zero, negative or NaN focal lengths) or size, no camera_info yet, a cloud with a
 bad field layout (no float32 x/y/z, a field beyond point_step), truncated or of the wrong size,
+a compressed image that does not decode (truncated, a format string of another transport or
+codec, a wrong compressedDepth header, the wrong size or channels),
 or a segmentation error drops that message with one throttled warning (the count is in the line
 and in ``/diagnostics``: ``dropped_bad_messages``). NaN points of the organised cloud are the
 Kinect's pixels without depth: no point there, not an error.
@@ -71,7 +87,7 @@ from typing import TYPE_CHECKING, Any, Mapping
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
-from sensor_msgs.msg import CameraInfo, Image, PointCloud2
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image, PointCloud2
 
 from . import msgs, raw
 from .msgs import MessageError
@@ -95,7 +111,12 @@ PREFIX = "segmenter."
 DETECTION_PREFIX = PREFIX + "detection."
 NS_PER_S = 1_000_000_000
 
+TRANSPORTS = ("raw", "compressed")
+
 PARAMS = (
+    Param(PREFIX + "transport", "raw",
+          "image_transport of depth and colour: raw (Image) or compressed (.../compressedDepth and .../compressed)",
+          check=lambda v: v in TRANSPORTS, expected="raw or compressed"),
     Param(PREFIX + "use_points", False,
           "also sync /B/sd/points and take the person's points from the organised cloud"),
     Param(PREFIX + "publish_mask", True, "publish /B/person/mask (mono8) beside the cloud"),
@@ -268,7 +289,8 @@ class SegmenterNode(FivesixNode):
         reject_unknown_parameters(self, own_prefixes=(PREFIX,))
 
         self.colour_mode = cam.segmentation == "colour"
-        self.topics = t = CameraTopics.for_camera(cam.base_name)
+        self.transport = self.p.transport
+        self.topics = t = CameraTopics.for_camera(cam.base_name, self.transport)
         self.out_points = f"/{cam.base_name}/person/points"
         self.out_mask = f"/{cam.base_name}/person/mask"
         self.stage = CameraStage(cam, self.config, use_points=self.p.use_points, queue_size=self.p.queue_size,
@@ -279,6 +301,7 @@ class SegmenterNode(FivesixNode):
         self.rate = RateWindow()
         self.segment_ms: deque[float] = deque(maxlen=100)
         self.segment_cpu_ms: deque[float] = deque(maxlen=100)  # the core call's own CPU (thread time)
+        self.decode_ms: deque[float] = deque(maxlen=100)  # decoding a compressed image
         self.last_status = "waiting"
         self.last_points = 0
         self.last_stamp_ns = 0
@@ -287,9 +310,12 @@ class SegmenterNode(FivesixNode):
         self.pub_points = self.create_publisher(PointCloud2, self.out_points, RELIABLE_QOS)
         self.pub_mask = self.create_publisher(Image, self.out_mask, RELIABLE_QOS) if self.p.publish_mask else None
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE_QOS)
-        subs = [(CameraInfo, t.camera_info, self.on_info), (Image, t.depth, self.on_depth)]
+        compressed = self.transport == "compressed"
+        image_cls = CompressedImage if compressed else Image
+        subs = [(CameraInfo, t.camera_info, self.on_info),
+                (image_cls, t.depth, self.on_compressed_depth if compressed else self.on_depth)]
         if self.colour_mode:
-            subs.append((Image, t.color, self.on_colour))
+            subs.append((image_cls, t.color, self.on_compressed_colour if compressed else self.on_colour))
         if self.p.use_points:
             subs.append((PointCloud2, t.points, self.on_points))
         self.worker = LatestWorker(self._segment, f"segment_{cam.name}",
@@ -302,7 +328,8 @@ class SegmenterNode(FivesixNode):
         self.create_timer(self.p.diagnostics_period, self.publish_diagnostics)
         self.get_logger().info(
             f"{cam.name}: {cam.segmentation} mode, syncing {' + '.join(self.streams)} "
-            f"from /{cam.base_name}/sd/*, publishing {self.out_points}"
+            f"from /{cam.base_name}/sd/* ({self.transport}: {t.depth}"
+            f"{', ' + t.color if self.colour_mode else ''}), publishing {self.out_points}"
             f"{' and ' + self.out_mask if self.pub_mask else ''}")
 
     # ------------------------------------------------------------------ inputs
@@ -367,6 +394,52 @@ class SegmenterNode(FivesixNode):
         self._restarted("colour", stamp)
         self._feed("colour", stamp, colour)
 
+    def _decompress(self, data: bytes, topic: str, depth: bool) -> tuple[Any, np.ndarray]:
+        """A CompressedImage's CDR bytes -> (the message, its decoded pixels: uint16 mm or bgr8).
+
+        Raises:
+            MessageError: bytes that do not decode as the message, a payload that does not decode
+                as the transport's image, the wrong size for the camera_info, or no camera_info yet.
+        """
+        from ..compressed_image import CompressedImageError, decode_colour, decode_depth, depth_millimetres
+
+        msg = raw.compressed_image(data, topic)
+        shape = self._shape(topic)
+        t0 = time.perf_counter()
+        try:
+            if depth:
+                arr = depth_millimetres(*decode_depth(msg.format, msg.data, shape))
+            else:
+                arr = decode_colour(msg.format, msg.data, shape)
+        except CompressedImageError as exc:
+            raise MessageError(f"{topic}: {exc}") from None
+        self.decode_ms.append(1000.0 * (time.perf_counter() - t0))
+        return msg, arr
+
+    def on_compressed_depth(self, data: bytes) -> None:
+        """A compressedDepth image's CDR bytes (transport compressed, a raw subscription): decoded,
+        then as :meth:`on_depth`.
+
+        Raises:
+            MessageError: see :meth:`_decompress` (dropped by the caller).
+        """
+        msg, depth = self._decompress(data, self.topics.depth, True)
+        stamp = msgs.header_ns(msg)
+        self._restarted("depth", stamp)
+        self._feed("depth", stamp, depth, msg.header.frame_id or self.cam.frame_id)
+
+    def on_compressed_colour(self, data: bytes) -> None:
+        """A compressed colour image's CDR bytes (transport compressed, colour mode): decoded, then
+        as :meth:`on_colour`.
+
+        Raises:
+            MessageError: see :meth:`_decompress` (dropped by the caller).
+        """
+        msg, colour = self._decompress(data, self.topics.color, False)
+        stamp = msgs.header_ns(msg)
+        self._restarted("colour", stamp)
+        self._feed("colour", stamp, colour)
+
     def on_points(self, data: bytes) -> None:
         """An organised cloud's CDR bytes (``use_points``, a raw subscription): to the stage, to be paired
         with a depth image.
@@ -415,6 +488,8 @@ class SegmenterNode(FivesixNode):
         bad = sum(cb.dropped[0] for cb in self._callbacks)
         values = {
             "camera": self.cam.name, "mode": self.cam.segmentation, "streams": "+".join(self.streams),
+            "transport": self.transport,
+            "decode_ms_mean": float(np.mean(self.decode_ms)) if self.decode_ms else math.nan,
             "frames_segmented": self.rate.count, "rate_hz": rate,
             "segment_ms_median": float(np.median(ms)) if ms else math.nan,  # of the last 100 frames
             "segment_ms_mean": float(np.mean(ms)) if ms else math.nan,

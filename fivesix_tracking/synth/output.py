@@ -109,8 +109,14 @@ def measured_body(wc: Workcell, error_m: float = 0.02) -> dict:
     return {"subject": wc.seq.meta.get("subject"), "joints": body, "error_m": error_m, "start_t": round(t0, 3)}
 
 
-def write_sequence(wc: Workcell, out: str | Path, *, points: bool = True, progress=None) -> dict:
-    """Render every frame of ``wc`` into ``out``; returns a summary (counts, sizes, timing)."""
+def write_sequence(wc: Workcell, out: str | Path, *, points: bool = True, progress=None,
+                   compressed: bool = False, jpeg_quality: int | None = None) -> dict:
+    """Render every frame of ``wc`` into ``out``; returns a summary (counts, sizes, timing).
+
+    ``compressed``: depth and colour in image_transport's compressed layout, as workcell bags are
+    usually recorded (:class:`~fivesix_tracking.bag.writer.SynthBagWriter`; ``jpeg_quality``
+    of the colour, default image_transport's 95). The summary's ``camera_bytes`` are the CDR
+    bytes of the camera topics (``/<camera>/sd/*``) before the storage's zstd."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     header = (f"# fivesix_tracking workcell parameters for the synthetic sequence {wc.seq.name}\n"
@@ -121,7 +127,9 @@ def write_sequence(wc: Workcell, out: str | Path, *, points: bool = True, progre
     t0 = time.perf_counter()
     render0 = wc.render_s
     n = 0
-    with SynthBagWriter(out / "bag", points=points, custom_data={"fivesix.sequence": wc.seq.name}) as bag, \
+    extra = {"jpeg_quality": jpeg_quality} if jpeg_quality is not None else {}
+    with SynthBagWriter(out / "bag", points=points, custom_data={"fivesix.sequence": wc.seq.name},
+                        compressed=compressed, **extra) as bag, \
             open(out / "groundtruth.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(GT_COLUMNS)
@@ -133,9 +141,11 @@ def write_sequence(wc: Workcell, out: str | Path, *, points: bool = True, progre
             if progress:
                 progress(n, wc.seq.n_frames)
         counts = dict(bag.counts)
+        camera_bytes = sum(n for t, n in bag.bytes_by_topic.items() if "/sd/" in t)
     wall = time.perf_counter() - t0
     size = sum(p.stat().st_size for p in (out / "bag").rglob("*") if p.is_file())
-    return {"sequence": wc.seq.name, "frames": n, "messages": counts, "bag_bytes": size,
+    return {"sequence": wc.seq.name, "frames": n, "messages": counts, "bag_bytes": size, "camera_bytes": camera_bytes,
+            "layout": "compressed" if compressed else "raw",
             "render_ms_per_frame": 1000.0 * (wc.render_s - render0) / max(n, 1), "wall_s": wall, "out": str(out)}
 
 

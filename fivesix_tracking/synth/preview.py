@@ -40,14 +40,17 @@ def write_preview(bag: str | Path, png: str | Path, frame: int = 0) -> Path:
     labels nearest to it in time) to ``png``."""
     import cv2
 
+    from ..bag.layout import COLOUR, DEPTH, camera_streams
+
     per: dict[str, dict[str, list]] = {}
     with open_bag(bag) as r:
+        streams = {t: ct for t, ct in camera_streams(r.topics).items() if ct.stream in (DEPTH, COLOUR)}
         for rec in r.messages():
             parts = rec.topic.strip("/").split("/")
-            if rec.topic.endswith("sd/image_depth_rect"):
-                per.setdefault(parts[0], {}).setdefault("depth", []).append((rec.stamp_ns, rec.payload))
-            elif rec.topic.endswith("sd/image_color_rect"):
-                per.setdefault(parts[0], {}).setdefault("colour", []).append((rec.stamp_ns, rec.payload))
+            ct = streams.get(rec.topic)
+            if ct is not None:  # raw or compressed images (decoded by the reader)
+                key = "depth" if ct.stream == DEPTH else "colour"
+                per.setdefault(ct.camera, {}).setdefault(key, []).append((rec.stamp_ns, rec.payload))
             elif rec.topic.endswith("/labels"):
                 per.setdefault(parts[1], {}).setdefault("labels", []).append((rec.stamp_ns, rec.payload))
     ds, cs, ls = [], [], []

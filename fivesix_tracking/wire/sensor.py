@@ -1,4 +1,4 @@
-"""sensor_msgs/Image, CameraInfo, PointCloud2 and std_msgs/String straight from and to CDR bytes.
+"""sensor_msgs/Image, CompressedImage, CameraInfo, PointCloud2 and std_msgs/String straight from and to CDR bytes.
 
 The parsed messages are small frozen dataclasses whose attribute names are the ROS fields'
 (``msg.header.stamp.sec``, ``msg.height``, ``msg.encoding``, ``msg.data``, ``msg.fields[i].name``
@@ -25,6 +25,7 @@ NS_PER_S = 1_000_000_000
 _MAX_SEC = 2**31 - 1
 
 IMAGE = "sensor_msgs/Image"
+COMPRESSED_IMAGE = "sensor_msgs/CompressedImage"
 CAMERA_INFO = "sensor_msgs/CameraInfo"
 POINT_CLOUD2 = "sensor_msgs/PointCloud2"
 STRING = "std_msgs/String"
@@ -61,6 +62,16 @@ class Image:
     encoding: str
     is_bigendian: int
     step: int
+    data: np.ndarray
+
+
+@dataclass(frozen=True, slots=True)
+class CompressedImage:
+    """sensor_msgs/CompressedImage; ``data`` a read-only uint8 view (the payload:
+    :mod:`fivesix_tracking.compressed_image` decodes it)."""
+
+    header: Header
+    format: str
     data: np.ndarray
 
 
@@ -139,6 +150,33 @@ def parse_image(data: bytes) -> Image:
     step = r.u32("step")
     pixels = r.sequence("u1", "data")
     return Image(header, height, width, encoding, big, step, pixels)
+
+
+def parse_compressed_image(data: bytes) -> CompressedImage:
+    """A serialized sensor_msgs/CompressedImage, its payload a view of ``data``.
+
+    Raises:
+        CdrError: ``data`` does not decode as a CompressedImage (truncated, a length beyond the buffer).
+    """
+    r = CdrReader(data, COMPRESSED_IMAGE)
+    header = read_header(r)
+    fmt = r.string("format")
+    return CompressedImage(header, fmt, r.sequence("u1", "data"))
+
+
+def build_compressed_image(fmt: str, payload: bytes, stamp_ns: int, frame_id: str) -> bytes:
+    """A serialized sensor_msgs/CompressedImage.
+
+    Raises:
+        ValueError: a stamp out of range.
+    """
+    w = CdrWriter()
+    write_header(w, stamp_ns, frame_id)
+    w.string(fmt)
+    data = bytes(payload)
+    w.u32(len(data))
+    w.payload(data, len(data))
+    return w.bytes()
 
 
 def parse_camera_info(data: bytes) -> CameraInfo:
