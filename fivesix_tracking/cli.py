@@ -380,7 +380,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="depth and colour as image_transport records them: sd/image_depth_rect/compressedDepth "
                         "(16-bit PNG, lossless) and sd/image_color_rect/compressed (JPEG)")
     s.add_argument("--jpeg-quality", type=int, metavar="Q", help="with --compressed: colour JPEG quality 1-100 "
-                   "(default 95, image_transport's)")
+                   "(default 90, kinect2_bridge's; depth PNG at its level 1)")
     s.add_argument("--body", choices=BODIES, help="the person: skinned mesh or capsules (default: the dataset's)")
     s.add_argument("--json", action="store_true")
     s.add_argument("--realism", choices=sorted(LEVELS),

@@ -45,13 +45,14 @@ DEPTH_HEADER = struct.Struct("<iff")
 #: its ``compressionFormat`` values: UNDEFINED = -1, INV_DEPTH = 0
 INV_DEPTH = 0
 
-#: image_transport's defaults (compressed: jpeg_quality 95, png_level 3; compressedDepth:
-#: png_level 9, depth_max 10 m, depth_quantization 100)
-JPEG_QUALITY = 95
-COLOUR_PNG_LEVEL = 3
-DEPTH_PNG_LEVEL = 9
+#: kinect2_bridge's defaults (jpeg_quality 90, png_level 1: what a Kinect v2 workcell records;
+#: image_transport's own are jpeg_quality 95, png_level 3 for colour and 9 for depth, which costs
+#: about 260 ms a 512x424 depth image here for 7% fewer bytes than level 1) and
+#: compressed_depth_image_transport's depth_max (10 m)
+JPEG_QUALITY = 90
+COLOUR_PNG_LEVEL = 1
+DEPTH_PNG_LEVEL = 1
 DEPTH_MAX_M = 10.0
-DEPTH_QUANTIZATION = 100.0
 
 _JPEG_MAGIC = b"\xff\xd8\xff"
 _PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

@@ -48,7 +48,7 @@ def test_jpeg_colour_round_trip_is_close(colour):
     out = ci.decode_colour(fmt, data, (H, W))
     assert out.shape == (H, W, 3) and out.dtype == np.uint8
     err = np.abs(out.astype(int) - colour)
-    assert err.mean() < 3.0  # JPEG at quality 95: a few grey levels
+    assert err.mean() < 3.0  # JPEG at quality 90: a few grey levels
     assert ci.decode_compressed(fmt, data)[1] == "bgr8"
 
 

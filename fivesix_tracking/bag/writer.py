@@ -146,7 +146,8 @@ class SynthBagWriter:
         typestore: rosbags typestore; default ROS 2 Jazzy.
         compressed: write depth and colour in image_transport's compressed layout (see the
             module docstring) instead of raw Images.
-        jpeg_quality: the colour JPEG's quality (1-100; image_transport's default 95).
+        jpeg_quality: the colour JPEG's quality (1-100; default kinect2_bridge's 90; depth PNG at
+            its level 1).
 
     Raises:
         BagWriteError: the path exists and is not an empty directory, or cannot be created.

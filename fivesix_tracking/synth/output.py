@@ -115,7 +115,7 @@ def write_sequence(wc: Workcell, out: str | Path, *, points: bool = True, progre
 
     ``compressed``: depth and colour in image_transport's compressed layout, as workcell bags are
     usually recorded (:class:`~fivesix_tracking.bag.writer.SynthBagWriter`; ``jpeg_quality``
-    of the colour, default image_transport's 95). The summary's ``camera_bytes`` are the CDR
+    of the colour, default kinect2_bridge's 90). The summary's ``camera_bytes`` are the CDR
     bytes of the camera topics (``/<camera>/sd/*``) before the storage's zstd."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
