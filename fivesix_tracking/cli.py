@@ -204,7 +204,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
     try:
         return launch(source, bag=args.bag, params_file=args.params_file,
                       single_process=args.single_process, domain=args.domain, role=args.role,
-                      peers=parse_peers(args.peers))
+                      peers=parse_peers(args.peers), transport=args.transport)
     except (LaunchError, HostsError) as e:
         print(f"fivesix launch: {e}", file=sys.stderr)
         return 2
@@ -473,6 +473,10 @@ def build_parser() -> argparse.ArgumentParser:
     la.add_argument("--domain", type=int, help="ROS_DOMAIN_ID for the graph")
     la.add_argument("--role", choices=("all", "cameras", "robot"), default="all",
                     help="the nodes of this host: cameras (source + segmenters), robot (fusion + tracker), all")
+    la.add_argument("--transport", choices=("auto", "raw", "compressed"), default="auto",
+                    help="the segmenters' image transport: raw Images or image_transport's compressed topics "
+                         "(.../compressedDepth, .../compressed); auto (default): a bag's own layout, else the "
+                         "params file's")
     la.add_argument("--peers", metavar="IP,...", help="the other hosts (ROS_STATIC_PEERS; also SUBNET discovery "
                     "and config/fastdds_hosts.xml unless set)")
     la.set_defaults(func=cmd_launch, single_process=False)

@@ -52,6 +52,9 @@ PACKAGE = "fivesix_tracking"
 NODES_PACKAGE = f"{PACKAGE}.nodes"
 DEFAULT_CAMERAS: tuple[str, ...] = ("kinect2_1", "kinect2_2", "kinect2_3", "kinect2_4")
 SOURCES = ("synthetic", "bag", "live")
+#: the segmenters' image transport: ``auto`` (for a bag, from its topics; else the params file's,
+#: raw unless set), or every segmenter ``raw`` / ``compressed`` (fivesix_tracking.bag.layout)
+TRANSPORT_CHOICES = ("auto", "raw", "compressed")
 MALLOC_ENV = {"MALLOC_MMAP_THRESHOLD_": str(16 << 20), "MALLOC_TRIM_THRESHOLD_": str(128 << 20)}
 PROFILE_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
 PR_SET_PDEATHSIG = 1
@@ -223,6 +226,43 @@ def _tracker_sets_body(params_file: Path | None) -> bool:
     return bool(tracker.get("body_config")) or (isinstance(body, dict) and any(body.values()))
 
 
+def bag_transports(bag: Path) -> dict[str, str]:
+    """Per camera base name, the image transport of the bag's camera images (raw Images, or
+    image_transport's compressed topics: :func:`~fivesix_tracking.bag.layout.camera_transports`);
+    ``{}`` for a bag that cannot be read (the player reports it)."""
+    from .bag.layout import camera_transports
+    from .bag.reader import BagReadError, topics
+
+    try:
+        return camera_transports(topics(bag))
+    except BagReadError:
+        return {}
+
+
+def transport_params(transport: str, params_file: Path | None, bag: Path | None
+                     ) -> dict[str, list[tuple[str, Any]]]:
+    """The ``segmenter.transport`` of each segmenter instance (``segmenter_<camera>``) for
+    ``transport`` (:data:`TRANSPORT_CHOICES`): ``auto`` takes each camera's from the bag's topics
+    (nothing without a bag: the params file decides).
+
+    Raises:
+        LaunchError: an unknown transport, or one the bag does not hold for a camera.
+    """
+    if transport not in TRANSPORT_CHOICES:
+        raise LaunchError(f"unknown transport {transport!r} (one of {', '.join(TRANSPORT_CHOICES)})")
+    found = bag_transports(bag) if bag is not None else {}
+    out: dict[str, list[tuple[str, Any]]] = {}
+    for name, base in zip(cameras_of(params_file), _base_names(params_file)):
+        have = found.get(base)
+        if transport != "auto" and have is not None and have != transport:
+            raise LaunchError(f"transport {transport}: the bag {bag} holds {base}'s images {have} "
+                              f"(leave transport auto to read them so)")
+        value = have if transport == "auto" else transport
+        if value is not None:
+            out[f"segmenter_{name}"] = [("segmenter.transport", value)]
+    return out
+
+
 def bag_params(bag: Path, params_file: Path | None) -> dict[str, list[tuple[str, Any]]]:
     """Per node (spec name, ``"*"`` = every node) the parameters a bag replay needs: the bag's
     time on ``/clock`` and ``use_sim_time`` everywhere (latency and prediction against the
@@ -247,7 +287,8 @@ def plan(source: str, *, bag: Path | None = None, cameras: Sequence[str] = DEFAU
          nodes: Sequence[NodeSpec] = NODES, quiet: bool = False,
          extra: dict[str, list[tuple[str, Any]]] | None = None) -> list[NodeInstance]:
     """The node instances to start for ``source`` (``synthetic``, ``bag`` or ``live``);
-    ``extra``: more parameters per node spec name (``"*"``: for every node).
+    ``extra``: more parameters per node spec name (``"*"``: for every node), or for one
+    instance of a per-camera node (``<spec name>_<camera>``).
 
     Raises:
         LaunchError: unknown source, ``bag`` source without a bag, or nothing to start.
@@ -270,7 +311,8 @@ def plan(source: str, *, bag: Path | None = None, cameras: Sequence[str] = DEFAU
         params += (extra or {}).get("*", []) + (extra or {}).get(spec.name, [])
         if spec.per_camera:
             for cam in cameras:
-                out.append(NodeInstance(spec, f"{spec.name}_{cam}", tuple(params + [("camera", cam)])))
+                own = (extra or {}).get(f"{spec.name}_{cam}", [])
+                out.append(NodeInstance(spec, f"{spec.name}_{cam}", tuple(params + own + [("camera", cam)])))
         else:
             out.append(NodeInstance(spec, spec.name, tuple(params)))
     if not out:
@@ -312,7 +354,8 @@ STOP_GRACE_S = 3.0
 
 def graph_plan(source: str, *, bag: str | os.PathLike | None = None,
                params_file: str | os.PathLike | None = None, base_env: dict[str, str] | None = None,
-               quiet: bool = False, role: str = "all", peers: Sequence[str] = ()) -> GraphPlan:
+               quiet: bool = False, role: str = "all", peers: Sequence[str] = (),
+               transport: str = "auto") -> GraphPlan:
     """The plan of a run (see :class:`GraphPlan`).
 
     Args:
@@ -328,9 +371,14 @@ def graph_plan(source: str, *, bag: str | os.PathLike | None = None,
             ``all``); a split role or ``peers`` (the other hosts' addresses) also sets the
             discovery range ``SUBNET``, ``ROS_STATIC_PEERS`` and the cross-host Fast DDS profile
             where the environment has none.
+        transport: the segmenters' image transport (:data:`TRANSPORT_CHOICES`): ``auto`` reads
+            a bag's layout from its topics (raw Images or image_transport's compressed ones,
+            per camera) and leaves a live source to the params file; ``raw`` / ``compressed``
+            for every segmenter.
 
     Raises:
-        LaunchError: unknown source or role, ``bag`` source without a bag, an unreadable params
+        LaunchError: unknown source, role or transport, a transport the bag does not hold,
+            ``bag`` source without a bag, an unreadable params
             file or one with values the nodes would refuse (every problem, once, before any node
             starts: :mod:`~fivesix_tracking.params_check`), nothing to launch.
     """
@@ -349,7 +397,8 @@ def graph_plan(source: str, *, bag: str | os.PathLike | None = None,
         problems = params_problems(pf)
         if problems:
             raise LaunchError("the params file would not start the graph:\n  " + "\n  ".join(problems))
-    extra = bag_params(bag_path, pf) if bag_path is not None else None
+    extra = bag_params(bag_path, pf) if bag_path is not None else {}
+    extra.update(transport_params(transport, pf, bag_path))
     instances = [i for i in plan(source, bag=bag_path, cameras=cameras_of(pf), extra=extra, quiet=quiet)
                  if in_role(role, i.spec.name)]
     if not instances:
@@ -629,7 +678,7 @@ def run_single_process(instances: Sequence[NodeInstance], params_file: Path | No
 def launch(source: str, *, bag: str | os.PathLike | None = None,
            params_file: str | os.PathLike | None = None, single_process: bool = False,
            domain: int | None = None, stop_timeout: float = 10.0, role: str = "all",
-           peers: Sequence[str] = ()) -> int:
+           peers: Sequence[str] = (), transport: str = "auto") -> int:
     """Start the graph for ``source``; returns the exit code (see the module docstring).
 
     Raises:
@@ -637,7 +686,7 @@ def launch(source: str, *, bag: str | os.PathLike | None = None,
     """
     if domain is not None and not 0 <= domain <= 232:
         raise LaunchError(f"--domain {domain}: a ROS domain is 0-232 (101 at most with many processes)")
-    gp = graph_plan(source, bag=bag, params_file=params_file, role=role, peers=peers)
+    gp = graph_plan(source, bag=bag, params_file=params_file, role=role, peers=peers, transport=transport)
     for line in gp.summary()[:-1]:
         log(line)
     if single_process:

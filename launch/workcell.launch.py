@@ -11,11 +11,15 @@ Arguments:
         source and the segmenters) or ``robot`` (fusion and the tracker); see fivesix_tracking.hosts.
     peers: the other hosts' addresses, comma-separated (``ROS_STATIC_PEERS``); a split role or
         peers also set SUBNET discovery and the cross-host Fast DDS profile unless set.
+    transport: the segmenters' image transport: ``auto`` (the default: a bag's own layout, raw
+        Images or image_transport's ``compressedDepth`` / ``compressed`` topics, per camera; for
+        ``live``, the params file's), ``raw`` or ``compressed``.
 
 What runs is :func:`fivesix_tracking.launcher.graph_plan`, the plan ``fivesix launch`` runs
 too: the same nodes (one segmenter per camera of ``params_file``), the same per-node
 parameters (for a bag: ``use_sim_time`` everywhere, the player's ``/clock``, its waiting for
-every segmenter, the tracker's ``body_config`` from a synth directory's ``body.yaml``), the
+every segmenter, the tracker's ``body_config`` from a synth directory's ``body.yaml``, the
+segmenters' ``segmenter.transport`` from the bag's layout), the
 same environment (the shared-memory Fast DDS profile, malloc thresholds, localhost discovery,
 each unless already set). As with ``fivesix launch``, the graph stops when any node exits (the
 player at the end of its bag: a normal end), and a SIGINT that reached only the launch process
@@ -36,7 +40,7 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from fivesix_tracking.hosts import ROLES, HostsError, parse_peers
-from fivesix_tracking.launcher import PACKAGE, SOURCES, LaunchError, graph_plan
+from fivesix_tracking.launcher import PACKAGE, SOURCES, TRANSPORT_CHOICES, LaunchError, graph_plan
 
 
 def _on_exit(name: str, is_source: bool, event, context):
@@ -71,7 +75,8 @@ def _graph(context):
         gp = graph_plan(source, bag=LaunchConfiguration("bag").perform(context),
                         params_file=LaunchConfiguration("params_file").perform(context),
                         role=LaunchConfiguration("role").perform(context),
-                        peers=parse_peers(LaunchConfiguration("peers").perform(context)))
+                        peers=parse_peers(LaunchConfiguration("peers").perform(context)),
+                        transport=LaunchConfiguration("transport").perform(context))
     except (LaunchError, HostsError) as exc:
         raise RuntimeError(f"workcell.launch.py: {exc}") from None
     actions = [LogInfo(msg=line) for line in gp.summary()]
@@ -105,5 +110,8 @@ def generate_launch_description() -> LaunchDescription:
                                           "(fusion + tracker)"),
         DeclareLaunchArgument("peers", default_value="",
                               description="the other hosts' addresses, comma-separated (ROS_STATIC_PEERS)"),
+        DeclareLaunchArgument("transport", default_value="auto", choices=list(TRANSPORT_CHOICES),
+                              description="the segmenters' image transport: auto (a bag's own layout, else the "
+                                          "params file's) | raw | compressed"),
         OpaqueFunction(function=_graph),
     ])

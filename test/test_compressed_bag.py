@@ -119,3 +119,30 @@ def test_fivesix_eval_detection_scores_agree(bags, capsys):
     for cam, v in raw["cameras"].items():
         for k in ("iou", "precision", "recall"):
             assert abs(comp["cameras"][cam][k] - v[k]) <= 0.01, (cam, k)
+
+
+def test_launch_plans_read_the_layout_from_the_bag(bags):
+    """``fivesix launch --bag`` and ``workcell.launch.py source:=bag`` (one plan, graph_plan):
+    each segmenter takes the bag's transport; an explicit transport the bag does not hold is a
+    clear error before any node starts."""
+    from fivesix_tracking.launcher import LaunchError, graph_plan
+
+    def transports(gp):
+        return {i.name: dict(i.params).get("segmenter.transport") for i in gp.instances
+                if i.spec.name == "segmenter"}
+
+    cams = [f"segmenter_kinect2_{k}" for k in (1, 2, 3, 4)]
+    assert transports(graph_plan("bag", bag=bags["compressed"], base_env={})) == dict.fromkeys(cams, "compressed")
+    assert transports(graph_plan("bag", bag=bags["raw"], base_env={})) == dict.fromkeys(cams, "raw")
+    assert transports(graph_plan("bag", bag=bags["compressed"], base_env={}, transport="compressed")) == \
+        dict.fromkeys(cams, "compressed")
+    seg = next(i for i in graph_plan("bag", bag=bags["compressed"], base_env={}).instances
+               if i.name == "segmenter_kinect2_2")
+    assert "segmenter_kinect2_2:segmenter.transport:='compressed'" in seg.ros_args(None)
+    with pytest.raises(LaunchError, match=r"transport raw: the bag .* holds kinect2_1's images compressed"):
+        graph_plan("bag", bag=bags["compressed"], base_env={}, transport="raw")
+    with pytest.raises(LaunchError, match=r"unknown transport 'jpeg' \(one of auto, raw, compressed\)"):
+        graph_plan("bag", bag=bags["compressed"], base_env={}, transport="jpeg")
+    # live: the params file decides unless asked
+    assert set(transports(graph_plan("live", base_env={})).values()) == {None}
+    assert set(transports(graph_plan("live", base_env={}, transport="compressed")).values()) == {"compressed"}
