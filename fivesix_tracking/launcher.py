@@ -263,12 +263,14 @@ def transport_params(transport: str, params_file: Path | None, bag: Path | None
     return out
 
 
-def bag_params(bag: Path, params_file: Path | None) -> dict[str, list[tuple[str, Any]]]:
+def bag_params(bag: Path, params_file: Path | None, role: str = "all") -> dict[str, list[tuple[str, Any]]]:
     """Per node (spec name, ``"*"`` = every node) the parameters a bag replay needs: the bag's
     time on ``/clock`` and ``use_sim_time`` everywhere (latency and prediction against the
     recorded stamps, not today's clock: a year-old stamp against the wall clock is clamped to
     the tracker's ``max_latency``), the player waiting for every segmenter's camera_info before
-    it plays (else the first second is lost to discovery), and, for a ``fivesix synth``
+    it plays (else the first second is lost to discovery) and, when this host runs the whole
+    graph (``role`` all), for fusion's and the tracker's inputs to be subscribed too (a tracker
+    still starting on a loaded machine missed a whole short bag), and, for a ``fivesix synth``
     directory (a ``body.yaml`` beside the bag) replayed with its own ``workcell.yaml`` or with a
     params file that gives no body, the tracker's ``body_config`` from that ``body.yaml`` (the
     seed profile needs one)."""
@@ -276,6 +278,9 @@ def bag_params(bag: Path, params_file: Path | None) -> dict[str, list[tuple[str,
     out: dict[str, list[tuple[str, Any]]] = {
         "*": [("use_sim_time", True)],
         "player": [("publish_clock", True), ("wait_for_subscribers", 1), ("wait_topics", infos)]}
+    if role == "all":  # fusion takes every camera's person cloud, the tracker the fused one
+        downstream = [f"/{b}/person/points" for b in _base_names(params_file)] + ["/fivesix/person/points"]
+        out["player"].append(("wait_downstream", downstream))
     body = bag.parent / "body.yaml"
     own = params_file is not None and params_file.resolve() == (bag.parent / "workcell.yaml").resolve()
     if body.is_file() and (own or not _tracker_sets_body(params_file)):
@@ -397,7 +402,7 @@ def graph_plan(source: str, *, bag: str | os.PathLike | None = None,
         problems = params_problems(pf)
         if problems:
             raise LaunchError("the params file would not start the graph:\n  " + "\n  ".join(problems))
-    extra = bag_params(bag_path, pf) if bag_path is not None else {}
+    extra = bag_params(bag_path, pf, role) if bag_path is not None else {}
     extra.update(transport_params(transport, pf, bag_path))
     instances = [i for i in plan(source, bag=bag_path, cameras=cameras_of(pf), extra=extra, quiet=quiet)
                  if in_role(role, i.spec.name)]

@@ -215,6 +215,10 @@ def test_bag_launch_plan_uses_the_bag_clock_and_body(tmp_path):
     assert all(p["use_sim_time"] is True for p in inst.values())
     assert inst["player"]["publish_clock"] is True and inst["player"]["wait_for_subscribers"] == 1
     assert inst["player"]["wait_topics"] == [f"/kinect2_{k}/sd/camera_info" for k in (1, 2, 3, 4)]
+    # ... and for fusion's and the tracker's inputs (a tracker still starting missed a short bag)
+    assert inst["player"]["wait_downstream"] == [f"/kinect2_{k}/person/points" for k in (1, 2, 3, 4)] + [
+        "/fivesix/person/points"]
+    assert "wait_downstream" not in dict(bag_params(tmp_path / "bag", tmp_path / "workcell.yaml", "cameras")["player"])
     assert inst["tracker"]["body_config"] == str(tmp_path / "body.yaml")
     # another params file that gives a body (the shipped one: body.*): not overridden
     other = bag_params(tmp_path / "bag", PARAMS_FILE)

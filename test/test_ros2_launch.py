@@ -294,6 +294,37 @@ def test_bag_source_with_the_rosbag2_directory_as_the_readme_says(prefix, tmp_pa
              synth_dir)
 
 
+@pytest.fixture(scope="module")
+def compressed_dir(tmp_path_factory) -> Path:
+    """The same sequence as ``synth_dir`` in image_transport's compressed layout (issue 16)."""
+    out = tmp_path_factory.mktemp("synth_compressed") / "s1_a5"
+    proc = subprocess.run([sys.executable, "-m", "fivesix_tracking.cli", "synth", "--subject", "1", "--action", "5",
+                           "--frames", str(FRAMES), "--no-points", "--compressed", "--out", str(out)],
+                          capture_output=True, text=True, timeout=600, stdin=subprocess.DEVNULL)
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def test_bag_source_with_a_compressed_bag(prefix, tmp_path, compressed_dir):
+    """A bag recorded through image_transport (compressedDepth + compressed): the plan reads the
+    layout from the bag's topics and every segmenter decodes it; the graph tracks as with raw."""
+    text = _bag_run(prefix, tmp_path, [f"bag:={compressed_dir}"], compressed_dir)
+    for k in (1, 2, 3, 4):
+        assert f"/kinect2_{k}/sd/image_depth_rect/compressedDepth" in text, text[-4000:]  # the segmenters' start lines
+    assert "dropped a message" not in text or "no camera_info yet" in text
+
+
+def test_bad_transport_is_one_clear_error(prefix, tmp_path):
+    run = Launch(prefix, tmp_path, "transport:=jpeg")
+    try:
+        code = run.wait()
+    finally:
+        run.close()
+    assert code == 1 and not run.pids()
+    assert ("Argument \"transport\" provided value \"jpeg\" is not valid. Valid options are: "
+            "['auto', 'raw', 'compressed']") in run.text
+
+
 def test_live_source_starts_the_algorithm_nodes_only(prefix, tmp_path):
     from sensor_msgs.msg import Image
 

@@ -21,6 +21,10 @@ Parameters (all read-only):
                                 subscriptions (0: do not wait)
 ``wait_topics``   string[] []   the topics ``wait_for_subscribers`` looks at (empty: every
                                 played topic; ones the bag lacks are ignored)
+``wait_downstream`` string[] [] also wait until each of these topics, which the player does
+                                not publish (e.g. the tracker's input), has
+                                ``wait_for_subscribers`` subscriptions: the graph behind the
+                                first nodes is up too
 ``delay``         double 0.0    then wait this many seconds more
 ``max_lag``       double 0.0    skip a sensor message (``/kinect2_*/sd/*``) due more than this
                                 long ago (wall s; 0: never): on a saturated machine the player
@@ -80,6 +84,8 @@ PARAMS = (
           check=lambda v: v >= 0, expected="an integer >= 0"),
     Param("wait_topics", [], "the topics wait_for_subscribers counts (empty: every played topic)",
           type=Parameter.Type.STRING_ARRAY),
+    Param("wait_downstream", [], "topics the player does not publish that must have wait_for_subscribers "
+          "subscriptions too before it plays (e.g. the tracker's input)", type=Parameter.Type.STRING_ARRAY),
     Param("delay", 0.0, "seconds to wait before playing (after wait_for_subscribers)",
           check=lambda v: v >= 0, expected="seconds >= 0"),
     Param("max_lag", 0.0, "a camera message due more than this long ago (wall s) is skipped, as a camera "
@@ -175,6 +181,8 @@ class PlayerNode(FivesixNode):
             if not wait_for_subscribers(pubs, p.wait_for_subscribers, self._stop,
                                         self.get_logger().info):
                 return
+            if not self._wait_downstream(list(p.wait_downstream), p.wait_for_subscribers):
+                return
             if p.delay > 0 and self._stop.wait(p.delay):
                 return
             t0 = time.monotonic()
@@ -193,6 +201,23 @@ class PlayerNode(FivesixNode):
         except Exception as exc:  # noqa: BLE001 - report in one line, end the process
             if not self._stop.is_set():
                 self.request_exit(EXIT_FAILED, f"playback failed: {type(exc).__name__}: {exc}")
+
+    def _wait_downstream(self, topics: list[str], count: int) -> bool:
+        """Until each of ``topics`` has ``count`` subscriptions in the graph (logged every 5 s);
+        ``False`` when stopped first."""
+        if count <= 0 or not topics:
+            return True
+        last_log = time.monotonic()
+        while not self._stop.is_set():
+            missing = [t for t in topics if self.count_subscribers(t) < count]
+            if not missing:
+                return True
+            if time.monotonic() - last_log > 5.0:
+                self.get_logger().info(f"waiting for {count} subscriber(s) on {', '.join(missing)} "
+                                       "(the graph behind the first nodes)")
+                last_log = time.monotonic()
+            self._stop.wait(0.02)
+        return False
 
     def _play_once(self) -> bool:
         """One pass over the bag; ``False`` when stopped."""
