@@ -180,10 +180,13 @@ def cmd_warm_up(args: argparse.Namespace) -> int:
     from .config import ConfigError
     from .warm_up import warm_up_all
 
+    from .warm_up import PARTS
+
     t0 = time.perf_counter()
     try:
-        parts = warm_up_all(args.params_file, log=lambda line: print(line, file=sys.stderr, flush=True))
-    except ConfigError as e:
+        which = [p.strip() for p in args.parts.split(",") if p.strip()] if args.parts else PARTS
+        parts = warm_up_all(args.params_file, log=lambda line: print(line, file=sys.stderr, flush=True), parts=which)
+    except (ConfigError, ValueError) as e:
         print(f"fivesix warm-up: {e}", file=sys.stderr)
         return 2
     total = round(time.perf_counter() - t0, 2)
@@ -457,6 +460,8 @@ def build_parser() -> argparse.ArgumentParser:
     w = sub.add_parser("warm-up", help="compile every numba kernel the nodes use into numba's cache "
                        "(once per install; make venv runs it)")
     w.add_argument("--params-file", help="camera table and body to warm up with (default: config/workcell.yaml)")
+    w.add_argument("--parts", metavar="P,...", help="only these: synthetic, segmentation, fusion, tracker "
+                   "(default: all)")
     w.add_argument("--json", action="store_true")
     w.set_defaults(func=cmd_warm_up)
 

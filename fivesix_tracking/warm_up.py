@@ -105,15 +105,24 @@ def warm_up_tracker(tracker) -> None:
     tracker.reset()
 
 
-def warm_up_all(params_file=None, log=print) -> dict[str, float]:
+#: the parts of :func:`warm_up_all`, by the node that reaches them
+PARTS = ("synthetic", "segmentation", "fusion", "tracker")
+
+
+def warm_up_all(params_file=None, log=print, parts=PARTS) -> dict[str, float]:
     """Every kernel a node can reach, compiled into numba's cache (``fivesix warm-up``): the
     segmentation in both modes, fusion as the fusion node configures it, the tracker of both
     profiles; with the camera table and body of ``params_file`` (default: the shipped
-    ``config/workcell.yaml``). Returns the seconds each part took.
+    ``config/workcell.yaml``). ``parts``: only these of :data:`PARTS` (e.g. a host that runs
+    only fusion and the tracker). Returns the seconds each part took.
 
     Raises:
         fivesix_tracking.config.ConfigError: an unreadable params file.
+        ValueError: a part not in :data:`PARTS`.
     """
+    unknown = sorted(set(parts) - set(PARTS))
+    if unknown:
+        raise ValueError(f"unknown warm-up part(s) {', '.join(unknown)} (of {', '.join(PARTS)})")
     import time
 
     from .config import load_cameras
@@ -131,12 +140,14 @@ def warm_up_all(params_file=None, log=print) -> dict[str, float]:
         out[name] = round(time.perf_counter() - t0, 2)
         log(f"warm-up {name}: {out[name]:.1f} s")
 
-    part("synthetic workcell", warm_up_synthetic)
-    part("segmentation", warm_up_segmentation)
-    if cams:
+    if "synthetic" in parts:
+        part("synthetic workcell", warm_up_synthetic)
+    if "segmentation" in parts:
+        part("segmentation", warm_up_segmentation)
+    if cams and "fusion" in parts:
         part("fusion", lambda: warm_up_fusion(CloudFusion({c.name: c.T_world_cam for c in cams}, FusionConfig())))
     body = _shipped_body(path)
-    for profile in ("seed", "default"):
+    for profile in ("seed", "default") if "tracker" in parts else ():
         if profile == "seed" and body is None:
             continue
         part(f"tracker ({profile})", lambda: warm_up_tracker(build_tracker(body, make_config(profile))))

@@ -12,7 +12,11 @@ in ``<tmp>``, with this interpreter's colcon. Then:
   fivesix_tracking/fusion_node``, in a shell that sourced ``install/local_setup.bash``, with
   the installed params file, on this run's own ROS domain: its publisher is matched, it found
   the installed Fast DDS profile through the ament index (its shared-memory segment is the 64
-  MB one), and SIGINT ends it with 0.
+  MB one), and SIGINT ends it with 0;
+* the install ran ``fivesix warm-up`` on the installed copy (setup.py's install command; here
+  ``FIVESIX_WARM_UP=fusion``, the part the node below needs, to keep the build short): numba's
+  cache files are beside the installed modules, and the installed fusion node loads them
+  rather than compiling (it writes no cache file of its own).
 
 Skipped when colcon (colcon-common-extensions: colcon-core and colcon-ros) is not importable;
 ``make venv`` installs it from requirements.txt.
@@ -45,7 +49,7 @@ from fivesix_tracking.launcher import NODES  # noqa: E402
 from graph_util import _ros_env, _shm  # noqa: E402,F401  (autouse fixtures)
 from graph_util import DEADLINE_S, DOMAIN_ID, NodeProcess, Probe, graph_env  # noqa: E402
 
-BUILD_TIMEOUT_S = 180.0
+BUILD_TIMEOUT_S = 400.0  # the build compiles fusion's numba kernels (FIVESIX_WARM_UP=fusion)
 COLD_START_S = 600.0
 #: top-level entries of the work tree that a clone does not have (.gitignore) or colcon must not see
 NOT_SOURCE = {".git", ".venv", "build", "install", "log", "out", ".cache", ".hypothesis", ".pytest_cache"}
@@ -72,6 +76,7 @@ class Workspace:
         self.lib = self.prefix / "lib" / PKG
         self.stdout = ""
         self.pkg_stderr = ""
+        self.pkg_output = ""
 
     def site_packages(self) -> Path:
         hits = sorted(self.prefix.glob(f"lib/python3*/*-packages/{PKG}/__init__.py")) + sorted(
@@ -89,6 +94,7 @@ def ws(tmp_path_factory) -> Workspace:
     shutil.copytree(REPO, w.src, ignore=_ignore, symlinks=True)
     env = dict(os.environ)
     env["COLCON_HOME"] = str(w.root / "colcon_home")  # no user defaults.yaml / mixins
+    env["FIVESIX_WARM_UP"] = "fusion"  # setup.py's install warms up this part only (all by default)
     cmd = [sys.executable, "-c", COLCON, "--log-base", str(w.root / "log"), "build",
            "--base-paths", str(w.root / "src"), "--build-base", str(w.root / "build"),
            "--install-base", str(w.install), "--executor", "sequential"]
@@ -97,6 +103,8 @@ def ws(tmp_path_factory) -> Workspace:
     w.stdout = proc.stdout + proc.stderr
     err_log = w.root / "log" / "latest_build" / PKG / "stderr.log"
     w.pkg_stderr = err_log.read_text(errors="replace") if err_log.is_file() else ""
+    out_log = w.root / "log" / "latest_build" / PKG / "stdout_stderr.log"
+    w.pkg_output = out_log.read_text(errors="replace") if out_log.is_file() else ""
     assert proc.returncode == 0, f"colcon build failed ({proc.returncode}):\n{w.stdout}\n{w.pkg_stderr}"
     return w
 
@@ -185,6 +193,19 @@ def _shm_segments(pid: int) -> dict[str, int]:
     return sizes
 
 
+def _numba_cache(site: Path) -> dict[str, float]:
+    """numba's cache files under the installed package, with their modification times."""
+    return {str(p.relative_to(site)): p.stat().st_mtime for p in (site / PKG).rglob("__pycache__/*.nb[ic]")}
+
+
+def test_the_install_warmed_up_the_numba_kernels(ws):
+    assert "compiling the numba kernels into" in ws.pkg_output, ws.pkg_output[-3000:]
+    assert re.search(r"warm-up fusion: [\d.]+ s", ws.pkg_output), ws.pkg_output[-3000:]
+    assert "WARNING: fivesix warm-up failed" not in ws.pkg_output
+    cache = _numba_cache(ws.site_packages())
+    assert any(Path(f).name.startswith("fusion.") and f.endswith(".nbi") for f in cache), sorted(cache)
+
+
 def test_installed_fusion_node_comes_up_and_stops_on_sigint(ws, tmp_path):
     from sensor_msgs.msg import PointCloud2
 
@@ -192,6 +213,7 @@ def test_installed_fusion_node_comes_up_and_stops_on_sigint(ws, tmp_path):
     for k in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"):
         env.pop(k, None)  # the node must find the installed profile itself
     params = ws.share / "config" / "workcell.yaml"
+    cache_before = _numba_cache(ws.site_packages())
     cmd = ws.sourced(str(ws.lib / "fusion_node"), "--ros-args", "--params-file", str(params))
     with Probe(DOMAIN_ID) as probe:
         probe.subscribe("/fivesix/person/points", PointCloud2)
@@ -214,6 +236,9 @@ def test_installed_fusion_node_comes_up_and_stops_on_sigint(ws, tmp_path):
     assert code == 0, err
     assert "Traceback" not in err
     assert "fusing kinect2_1, kinect2_2, kinect2_3, kinect2_4 into /fivesix/person/points (frame workcell" in err, err
+    # its kernels came from the install's cache: it compiled (and so wrote) nothing
+    after = _numba_cache(ws.site_packages())
+    assert after == cache_before, sorted(set(after.items()) ^ set(cache_before.items()))
 
 
 def test_installed_launcher_finds_the_installed_config(ws, tmp_path):
