@@ -55,6 +55,7 @@ def check_params_file(path: str | Path) -> list[str]:
             load_cameras(path)
         except ConfigError as exc:
             problems.append(str(exc))
+    problems += _segmenter_problems(path, doc)
     tracker = _block(doc, "tracker")
     if tracker:
         problems += [f"{path}: tracker: {p}" for p in check_envelope_params(tracker)]
@@ -68,6 +69,19 @@ def check_params_file(path: str | Path) -> list[str]:
             problems.append(f"{path}: tracker fail-safe settings: {exc}")
         problems += _tracker_config_problems(path, tracker)
     return problems
+
+
+def _segmenter_problems(path: Path, doc: dict) -> list[str]:
+    """``segmenter.transport`` in the shared block and in every ``segmenter_<camera>`` block."""
+    from .bag.layout import TRANSPORTS
+
+    out = []
+    for node in ["/**"] + sorted(k for k in doc if isinstance(k, str) and k.startswith("segmenter_")):
+        seg = _block(doc, node).get("segmenter")
+        value = seg.get("transport") if isinstance(seg, dict) else None
+        if value is not None and value not in TRANSPORTS:
+            out.append(f"{path}: {node}: parameter 'segmenter.transport': expected raw or compressed, got {value!r}")
+    return out
 
 
 def _tracker_config_problems(path: Path, tracker: dict[str, Any]) -> list[str]:

@@ -129,6 +129,8 @@ def test_startup_errors_name_the_key(tmp_path):
     cases["no_camera"] = ("segmenter_node", PARAMS_FILE, ["-p", "camera:=kinect2_9"],
                           "[segmenter] error: parameter 'camera': expected one of the camera table (kinect2_1, "
                           "kinect2_2, kinect2_3, kinect2_4), got 'kinect2_9'")
+    cases["transport"] = ("segmenter_node", PARAMS_FILE, ["-p", "camera:=kinect2_1", "-p", "segmenter.transport:=jpeg"],
+                          "[segmenter] error: parameter 'segmenter.transport': expected raw or compressed, got 'jpeg'")
     assert good  # the shipped file itself starts every node: see the graph tests
 
     procs = {name: NodeProcess.module(NODES + mod, ["--params-file", str(pf), *extra], tmp_path, name)

@@ -46,3 +46,13 @@ def test_a_broken_camera_table_is_named(tmp_path):
     p = tmp_path / "cams.yaml"
     p.write_text(yaml.safe_dump(doc))
     assert any("kinect2_1.segmentation" in line for line in check_params_file(p))
+
+
+def test_a_bad_segmenter_transport_is_named(tmp_path):
+    doc = yaml.safe_load(SHIPPED.read_text())
+    doc["/**"]["ros__parameters"]["segmenter"]["transport"] = "jpeg"
+    doc["segmenter_kinect2_2"]["ros__parameters"]["segmenter"]["transport"] = "compressed"  # fine
+    p = tmp_path / "p.yaml"
+    p.write_text(yaml.safe_dump(doc))
+    assert check_params_file(p) == [f"{p}: /**: parameter 'segmenter.transport': expected raw or compressed, "
+                                    "got 'jpeg'"]

@@ -92,6 +92,7 @@ from sensor_msgs.msg import CameraInfo, CompressedImage, Image, PointCloud2
 from . import msgs, raw
 from .msgs import MessageError
 from .qos import RELIABLE_QOS, SENSOR_QOS
+from ..bag.layout import TRANSPORTS
 from ..stamp_restart import StampRestart
 from .runtime import (FivesixNode, Param, ParameterError, drop_bad_messages, reject_unknown_parameters, run_node,
                       warm_up_kernels)
@@ -110,8 +111,6 @@ def _warm_up_segmentation(config: Any) -> None:
 PREFIX = "segmenter."
 DETECTION_PREFIX = PREFIX + "detection."
 NS_PER_S = 1_000_000_000
-
-TRANSPORTS = ("raw", "compressed")
 
 PARAMS = (
     Param(PREFIX + "transport", "raw",
