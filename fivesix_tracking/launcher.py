@@ -402,6 +402,9 @@ def graph_plan(source: str, *, bag: str | os.PathLike | None = None,
         problems = params_problems(pf)
         if problems:
             raise LaunchError("the params file would not start the graph:\n  " + "\n  ".join(problems))
+    if source == "synthetic" and transport == "compressed":
+        raise LaunchError("transport compressed: the synthetic workcell publishes raw images (use a bag written "
+                          "with `fivesix synth --compressed`, or live drivers)")
     extra = bag_params(bag_path, pf, role) if bag_path is not None else {}
     extra.update(transport_params(transport, pf, bag_path))
     instances = [i for i in plan(source, bag=bag_path, cameras=cameras_of(pf), extra=extra, quiet=quiet)

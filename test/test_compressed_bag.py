@@ -143,6 +143,8 @@ def test_launch_plans_read_the_layout_from_the_bag(bags):
         graph_plan("bag", bag=bags["compressed"], base_env={}, transport="raw")
     with pytest.raises(LaunchError, match=r"unknown transport 'jpeg' \(one of auto, raw, compressed\)"):
         graph_plan("bag", bag=bags["compressed"], base_env={}, transport="jpeg")
+    with pytest.raises(LaunchError, match="the synthetic workcell publishes raw images"):
+        graph_plan("synthetic", base_env={}, transport="compressed")
     # live: the params file decides unless asked
     assert set(transports(graph_plan("live", base_env={})).values()) == {None}
     assert set(transports(graph_plan("live", base_env={}, transport="compressed")).values()) == {"compressed"}
