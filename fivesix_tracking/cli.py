@@ -63,6 +63,9 @@ def cmd_synth(args: argparse.Namespace) -> int:
     except (DatasetError, RigError, ValueError, FileNotFoundError) as e:
         print(f"fivesix synth: {e}", file=sys.stderr)
         return 2
+    if args.jpeg_quality is not None and (not args.compressed or not 1 <= args.jpeg_quality <= 100):
+        print("fivesix synth: --jpeg-quality takes 1-100, with --compressed", file=sys.stderr)
+        return 2
     for seq in seqs:  # --realism (synth.realism)
         seq.realism = args.realism
     out = Path(args.out)
@@ -78,14 +81,14 @@ def cmd_synth(args: argparse.Namespace) -> int:
             return 2
         wc = Workcell(seq, rig)
         s = write_sequence(wc, target, points=not args.no_points and not (args.dataset and not args.points),
-                           progress=_progress(seq.name))
+                           progress=_progress(seq.name), compressed=args.compressed, jpeg_quality=args.jpeg_quality)
         if hasattr(seq.motion, "write_csv"):  # a procedural clip: its motion as a motion CSV too
             seq.motion.write_csv(target / "motion.csv")
         summaries.append(s)
         if not args.json:
             mb = s["bag_bytes"] / 1e6
-            print(f"{seq.name}: {s['frames']} frames -> {target} ({mb:.1f} MB, "
-                  f"render {s['render_ms_per_frame']:.0f} ms/frame)")
+            print(f"{seq.name}: {s['frames']} frames -> {target} ({mb:.1f} MB, {s['layout']} camera topics "
+                  f"{s['camera_bytes'] / 1e6:.1f} MB before zstd, render {s['render_ms_per_frame']:.0f} ms/frame)")
     if args.json:
         print(json.dumps(summaries if args.dataset else summaries[0], indent=1))
     return 0
@@ -177,10 +180,13 @@ def cmd_warm_up(args: argparse.Namespace) -> int:
     from .config import ConfigError
     from .warm_up import warm_up_all
 
+    from .warm_up import PARTS
+
     t0 = time.perf_counter()
     try:
-        parts = warm_up_all(args.params_file, log=lambda line: print(line, file=sys.stderr, flush=True))
-    except ConfigError as e:
+        which = [p.strip() for p in args.parts.split(",") if p.strip()] if args.parts else PARTS
+        parts = warm_up_all(args.params_file, log=lambda line: print(line, file=sys.stderr, flush=True), parts=which)
+    except (ConfigError, ValueError) as e:
         print(f"fivesix warm-up: {e}", file=sys.stderr)
         return 2
     total = round(time.perf_counter() - t0, 2)
@@ -201,7 +207,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
     try:
         return launch(source, bag=args.bag, params_file=args.params_file,
                       single_process=args.single_process, domain=args.domain, role=args.role,
-                      peers=parse_peers(args.peers))
+                      peers=parse_peers(args.peers), transport=args.transport)
     except (LaunchError, HostsError) as e:
         print(f"fivesix launch: {e}", file=sys.stderr)
         return 2
@@ -373,6 +379,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--frames", type=int, help="render at most this many frames")
     s.add_argument("--no-points", action="store_true", help="leave out sd/points (7 MB a camera frame)")
     s.add_argument("--points", action="store_true", help="with --dataset: include sd/points")
+    s.add_argument("--compressed", action="store_true",
+                   help="depth and colour as image_transport records them: sd/image_depth_rect/compressedDepth "
+                        "(16-bit PNG, lossless) and sd/image_color_rect/compressed (JPEG)")
+    s.add_argument("--jpeg-quality", type=int, metavar="Q", help="with --compressed: colour JPEG quality 1-100 "
+                   "(default 90, kinect2_bridge's; depth PNG at its level 1)")
     s.add_argument("--body", choices=BODIES, help="the person: skinned mesh or capsules (default: the dataset's)")
     s.add_argument("--json", action="store_true")
     s.add_argument("--realism", choices=sorted(LEVELS),
@@ -449,6 +460,8 @@ def build_parser() -> argparse.ArgumentParser:
     w = sub.add_parser("warm-up", help="compile every numba kernel the nodes use into numba's cache "
                        "(once per install; make venv runs it)")
     w.add_argument("--params-file", help="camera table and body to warm up with (default: config/workcell.yaml)")
+    w.add_argument("--parts", metavar="P,...", help="only these: synthetic, segmentation, fusion, tracker "
+                   "(default: all)")
     w.add_argument("--json", action="store_true")
     w.set_defaults(func=cmd_warm_up)
 
@@ -465,6 +478,10 @@ def build_parser() -> argparse.ArgumentParser:
     la.add_argument("--domain", type=int, help="ROS_DOMAIN_ID for the graph")
     la.add_argument("--role", choices=("all", "cameras", "robot"), default="all",
                     help="the nodes of this host: cameras (source + segmenters), robot (fusion + tracker), all")
+    la.add_argument("--transport", choices=("auto", "raw", "compressed"), default="auto",
+                    help="the segmenters' image transport: raw Images or image_transport's compressed topics "
+                         "(.../compressedDepth, .../compressed); auto (default): a bag's own layout, else the "
+                         "params file's")
     la.add_argument("--peers", metavar="IP,...", help="the other hosts (ROS_STATIC_PEERS; also SUBNET discovery "
                     "and config/fastdds_hosts.xml unless set)")
     la.set_defaults(func=cmd_launch, single_process=False)

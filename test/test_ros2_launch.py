@@ -240,7 +240,7 @@ def test_synthetic_graph_runs_and_stops_on_sigint_to_launch_alone(prefix, tmp_pa
     assert_one_output_a_frame(stamps_s(joints))
 
 
-def _bag_run(prefix, tmp_path, args, synth_dir):
+def _bag_run(prefix, tmp_path, args, synth_dir, start_within: float | None = 0.5):
     from geometry_msgs.msg import PoseArray
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import String
@@ -272,7 +272,10 @@ def _bag_run(prefix, tmp_path, args, synth_dir):
     # the player waited for every segmenter: the bag's first frames are tracked, not lost to
     # discovery (a loaded machine may drop a late frame, never shift one)
     last = [m.data for m in status if '"heartbeat": true' not in m.data][-2:]  # what the tracker said last
-    assert len(t) >= FRAMES // 2 and t.min() - t0 < 0.5, (t - t0, last, text[-4000:])
+    if start_within is None:  # only that the bag is tracked, from wherever discovery let it start
+        assert len(t) >= FRAMES // 3, (t - t0, last, text[-4000:])
+    else:
+        assert len(t) >= FRAMES // 2 and t.min() - t0 < start_within, (t - t0, last, text[-4000:])
     assert_one_output_a_frame(t)
     # on the bag's clock: the latency is the graph's, not months (the bag's stamps against
     # today's wall clock, clamped to max_latency, made the envelope metres wide)
@@ -293,6 +296,40 @@ def test_bag_source_with_a_synth_directory(prefix, tmp_path, synth_dir):
 def test_bag_source_with_the_rosbag2_directory_as_the_readme_says(prefix, tmp_path, synth_dir):
     _bag_run(prefix, tmp_path, [f"bag:={synth_dir / 'bag'}", f"params_file:={synth_dir / 'workcell.yaml'}"],
              synth_dir)
+
+
+@pytest.fixture(scope="module")
+def compressed_dir(tmp_path_factory) -> Path:
+    """The same sequence as ``synth_dir`` in image_transport's compressed layout (issue 16)."""
+    out = tmp_path_factory.mktemp("synth_compressed") / "s1_a5"
+    proc = subprocess.run([sys.executable, "-m", "fivesix_tracking.cli", "synth", "--subject", "1", "--action", "5",
+                           "--frames", str(FRAMES), "--no-points", "--compressed", "--out", str(out)],
+                          capture_output=True, text=True, timeout=600, stdin=subprocess.DEVNULL)
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def test_bag_source_with_a_compressed_bag(prefix, tmp_path, compressed_dir):
+    """A bag recorded through image_transport (compressedDepth + compressed): the plan reads the
+    layout from the bag's topics and every segmenter decodes it; the graph tracks it. How soon
+    the first frame is tracked is the raw bag tests' subject (the player waits for every node's
+    subscriptions, but fusion's publisher can still be seconds from matching the tracker's on a
+    loaded machine: one run here tracked from 1.05 s on): not checked here."""
+    text = _bag_run(prefix, tmp_path, [f"bag:={compressed_dir}"], compressed_dir, start_within=None)
+    for k in (1, 2, 3, 4):
+        assert f"/kinect2_{k}/sd/image_depth_rect/compressedDepth" in text, text[-4000:]  # the segmenters' start lines
+    assert "dropped a message" not in text or "no camera_info yet" in text
+
+
+def test_bad_transport_is_one_clear_error(prefix, tmp_path):
+    run = Launch(prefix, tmp_path, "transport:=jpeg")
+    try:
+        code = run.wait()
+    finally:
+        run.close()
+    assert code == 1 and not run.pids()
+    assert ("Argument \"transport\" provided value \"jpeg\" is not valid. Valid options are: "
+            "['auto', 'raw', 'compressed']") in run.text
 
 
 def test_live_source_starts_the_algorithm_nodes_only(prefix, tmp_path):
