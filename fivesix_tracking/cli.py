@@ -431,8 +431,8 @@ def build_parser() -> argparse.ArgumentParser:
                                                           "track and score it")
     d.add_argument("--no-preview", dest="preview", action="store_false", help="--offline: no preview and figures")
     d.add_argument("--profile", choices=("seed", "default"), default="default",
-                   help="the tracker's profile (default: default, our best; seed: the thesis's, as the shipped "
-                        "params file has it)")
+                   help="the tracker's profile (default: default, our best, as the shipped params file has it; seed: the "
+                        "thesis's, for comparison)")
     d.add_argument("--out", default="out/demo")
     d.set_defaults(func=cmd_demo)
 

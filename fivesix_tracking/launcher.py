@@ -20,9 +20,13 @@ By default every node runs in its own process (``python -m fivesix_tracking.node
 Each child runs in its own session (a terminal's Ctrl-C reaches only the launcher, which
 forwards it once) and gets SIGTERM if the launcher dies. SIGINT or SIGTERM to the launcher is
 forwarded to every child; children still running after ``stop_timeout`` get SIGKILL (their
-Fast DDS shared-memory files are then removed). The launcher exits 0 when every child ended
-with 0, else 1. When a child exits on its own, the graph stops: a source that finished (exit
-0, e.g. the player at the end of its bag) ends the run normally, a failure ends it with 1.
+Fast DDS shared-memory files are then removed). The launcher exits 0 when every child's last
+run ended with 0, else 1. A child that exits on its own is named in a ``[launch]`` line that
+says what happens (:mod:`~fivesix_tracking.supervision`): a segmenter, fusion or the tracker is
+restarted after a backoff (1, 2, 4, 8 s), at most 5 times in 60 s; a segmenter out of restarts
+is left down and the graph goes on without that camera, fusion or the tracker out of restarts
+stops the graph (exit 1); a source that finished (exit 0, e.g. the player at the end of its bag)
+ends the run normally, a source that failed ends it with 1.
 
 ``--single-process`` runs all nodes in this process on one SingleThreadedExecutor instead.
 """
@@ -47,6 +51,7 @@ from typing import Any, Callable, Iterator, Sequence
 from .hosts import HOSTS_PROFILE, HostsError, check_role, host_env, in_role
 from .params_check import check_params_file as params_problems
 from .shipped import shipped_file
+from .supervision import Supervisor
 
 PACKAGE = "fivesix_tracking"
 NODES_PACKAGE = f"{PACKAGE}.nodes"
@@ -284,10 +289,12 @@ class GraphPlan:
     ``launch/workcell.launch.py`` alike (one source of truth): the nodes with their own
     parameters, the params file every node reads, the environment the node processes get.
 
-    The run's rules, which both launchers follow: every node is its own process; when any node
-    exits the graph stops (a source that finished, exit 0, e.g. the player at the end of its
-    bag, is a normal end; any other exit a failure); SIGINT or SIGTERM stops every node (they
-    end within :data:`STOP_GRACE_S`).
+    The run's rules, which both launchers follow: every node is its own process; a node that
+    exits on its own is restarted or stops the graph as :mod:`~fivesix_tracking.supervision`
+    says (segmenters, fusion and the tracker restarted after a backoff, a bounded number of
+    times; a source that finished, exit 0, e.g. the player at the end of its bag, is a normal
+    end, a source that failed a failure); SIGINT or SIGTERM stops every node (they end within
+    :data:`STOP_GRACE_S`).
     """
 
     source: str
@@ -472,6 +479,8 @@ class ProcessGraph:
         self._files: list[Any] = []
         self._signal: int | None = None
         self._signals = 0
+        self.supervisor = Supervisor()  # restarts (run() only; a caller of exited() decides itself)
+        self.given_up: set[int] = set()  # indices in procs of nodes left down, out of restarts
 
     def _on_signal(self, signum: int, _frame: Any) -> None:
         self._signal = signum
@@ -516,23 +525,26 @@ class ProcessGraph:
                 continue
             if self._signal is not None:
                 break
-            cmd = inst.command(self.params_file)
-            out: Any = None
-            if self.log_dir is not None:
-                path = self.log_dir / f"{inst.name}.log"
-                out = open(path, "wb")
-                self._files.append(out)
-                self.log_paths[inst.name] = path
             try:
-                p = subprocess.Popen(cmd, env=self.env, stdin=subprocess.DEVNULL, stdout=out,
-                                     stderr=subprocess.STDOUT if out is not None else None,
-                                     start_new_session=True, preexec_fn=_child_setup)
+                p = self._spawn(inst)
             except OSError:
                 self.stop()
                 raise
             self.procs.append((inst, p))
             self.log(f"started {inst.name} (pid {p.pid}): python -m {inst.spec.module_path} "
-                     f"{' '.join(cmd[3:])}")
+                     f"{' '.join(inst.command(self.params_file)[3:])}")
+
+    def _spawn(self, inst: NodeInstance, again: bool = False) -> subprocess.Popen:
+        """One node's process (``again``: a restart, its log appended to)."""
+        out: Any = None
+        if self.log_dir is not None:
+            path = self.log_dir / f"{inst.name}.log"
+            out = open(path, "ab" if again else "wb")
+            self._files.append(out)
+            self.log_paths[inst.name] = path
+        return subprocess.Popen(inst.command(self.params_file), env=self.env, stdin=subprocess.DEVNULL, stdout=out,
+                                stderr=subprocess.STDOUT if out is not None else None,
+                                start_new_session=True, preexec_fn=_child_setup)
 
     def exited(self) -> tuple[NodeInstance, int] | None:
         """The first child (in start order) that has ended, with its exit code; else None."""
@@ -559,16 +571,41 @@ class ProcessGraph:
         return [ln for ln in text.splitlines() if ln.strip()][-lines:]
 
     def _watch(self) -> bool:
-        """Until a signal or a child's exit; True when a child failed."""
+        """Until a signal or an exit that ends the graph; True when the graph failed.
+
+        A node that exits on its own is handled by :mod:`~fivesix_tracking.supervision`'s policy,
+        each step one ``[launch]`` line naming the node: a segmenter, fusion or the tracker is
+        restarted after a backoff (a segmenter out of restarts is left down and the graph goes
+        on; fusion or the tracker out of restarts stops it); a source's exit ends the run."""
+        pending: dict[int, float] = {}  # index in self.procs -> when to restart it (monotonic s)
         while self._signal is None:
-            ended = self.exited()
-            if ended is not None:
-                inst, code = ended
-                if code == 0:
-                    self.log(f"{inst.name} finished; stopping the graph")
-                    return False
-                self.log(f"{inst.name} exited with code {code}; stopping the graph")
-                return True
+            now = time.monotonic()
+            for i, (inst, p) in enumerate(self.procs):
+                code = p.poll()
+                if code is None or i in pending or i in self.given_up:
+                    continue
+                d = self.supervisor.on_exit(inst.name, inst.spec.name, code, now)
+                self.log(d.text)
+                if code < 0:  # killed: its Fast DDS shared-memory files stay behind (ROS_NOTES)
+                    clean_stale_shm()
+                if d.action == "stop":
+                    return d.failed
+                if d.action == "give_up":
+                    self.given_up.add(i)
+                else:
+                    pending[i] = now + d.delay_s
+            for i, at in list(pending.items()):
+                if now < at or self._signal is not None:
+                    continue
+                del pending[i]
+                inst = self.procs[i][0]
+                try:
+                    p = self._spawn(inst, again=True)
+                except OSError as exc:
+                    self.log(f"{inst.name} could not be restarted ({exc}); stopping the graph")
+                    return True
+                self.procs[i] = (inst, p)
+                self.log(f"restarted {inst.name} (pid {p.pid}; restart {self.supervisor.restarts.get(inst.name, 0)})")
             time.sleep(0.1)
         self.log(f"{signal.Signals(self._signal).name}: stopping the graph")
         return False

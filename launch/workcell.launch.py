@@ -17,9 +17,13 @@ too: the same nodes (one segmenter per camera of ``params_file``), the same per-
 parameters (for a bag: ``use_sim_time`` everywhere, the player's ``/clock``, its waiting for
 every segmenter, the tracker's ``body_config`` from a synth directory's ``body.yaml``), the
 same environment (the shared-memory Fast DDS profile, malloc thresholds, localhost discovery,
-each unless already set). As with ``fivesix launch``, the graph stops when any node exits (the
-player at the end of its bag: a normal end), and a SIGINT that reached only the launch process
-(a supervisor's) is passed to every node, which then stops within 3 s.
+each unless already set). As with ``fivesix launch`` (fivesix_tracking.supervision), a node that
+dies is named with what happens: a segmenter, fusion or the tracker is respawned by launch_ros
+(``respawn``, a fixed ``respawn_delay`` of 2 s where ``fivesix launch`` backs off, at most 5
+times in the run where ``fivesix launch`` counts 60 s windows); a segmenter out of respawns is
+left down, fusion or the tracker out of respawns stop the graph; a source's exit ends it (the
+player at the end of its bag: a normal end). A SIGINT that reached only the launch process (a
+supervisor's) is passed to every node, which then stops within 3 s.
 """
 
 from __future__ import annotations
@@ -37,15 +41,32 @@ from launch_ros.actions import Node
 
 from fivesix_tracking.hosts import ROLES, HostsError, parse_peers
 from fivesix_tracking.launcher import PACKAGE, SOURCES, LaunchError, graph_plan
+from fivesix_tracking.supervision import (DEGRADE, MEANWHILE, POLICY, ROS2_LAUNCH_DELAY_S, SOURCE, exit_text,
+                                          node_role)
 
 
-def _on_exit(name: str, is_source: bool, event, context):
+def _on_exit(name: str, spec_name: str, exits: list, event, context):
+    """A node's exit: said, with what happens (fivesix_tracking.supervision's policy). launch_ros
+    respawns a segmenter, fusion and the tracker itself (``respawn``, after ``respawn_delay``, at
+    most ``respawn_max_retries`` times); out of respawns a segmenter is left down, fusion or the
+    tracker stop the graph, and a source's exit ends it."""
+    if context.is_shutdown:
+        return None  # the graph is stopping: every node ends
     code = event.returncode
-    if code == 0:
-        why = f"{name} finished" if is_source else f"{name} ended"
-    else:
-        why = f"{name} exited with code {code}"
-    return [LogInfo(msg=f"{why}; stopping the graph"), EmitEvent(event=Shutdown(reason=why))]
+    role = node_role(spec_name)
+    what = f"{name} {exit_text(code)}"
+    if role == SOURCE:
+        why = f"{name} finished" if code == 0 else f"{what}; a source is not restarted"
+        return [LogInfo(msg=f"{why}; stopping the graph"), EmitEvent(event=Shutdown(reason=why))]
+    exits.append(code)
+    if len(exits) <= POLICY.max_restarts:
+        return [LogInfo(msg=f"{what}; restarting it in {ROS2_LAUNCH_DELAY_S:g} s (restart {len(exits)} of at most "
+                            f"{POLICY.max_restarts}); {MEANWHILE.get(spec_name, MEANWHILE[role])}")]
+    if role == DEGRADE:
+        return [LogInfo(msg=f"{what}; {POLICY.max_restarts} restarts already: not restarted again, the graph goes on "
+                            "without it (fusion fuses the other cameras and reports it missing)")]
+    why = f"{what}; {POLICY.max_restarts} restarts already"
+    return [LogInfo(msg=f"{why}: stopping the graph"), EmitEvent(event=Shutdown(reason=why))]
 
 
 def _forward_sigint(nodes, event, context):
@@ -80,12 +101,15 @@ def _graph(context):
         params = [str(gp.params_file)] if gp.params_file is not None else []
         if inst.params:
             params.append({k: list(v) if isinstance(v, tuple) else v for k, v in inst.params})
+        respawn = node_role(inst.spec.name) != SOURCE
         node = Node(package=PACKAGE, executable=inst.spec.module, name=inst.name, namespace="/",
-                    output="screen", parameters=params, additional_env=gp.env)
+                    output="screen", parameters=params, additional_env=gp.env, respawn=respawn,
+                    respawn_delay=ROS2_LAUNCH_DELAY_S if respawn else None,
+                    respawn_max_retries=POLICY.max_restarts if respawn else -1)
         nodes.append(node)
         actions.append(node)
         actions.append(RegisterEventHandler(OnProcessExit(
-            target_action=node, on_exit=partial(_on_exit, inst.name, inst.spec.source is not None))))
+            target_action=node, on_exit=partial(_on_exit, inst.name, inst.spec.name, []))))
     actions.append(RegisterEventHandler(OnShutdown(on_shutdown=partial(_forward_sigint, nodes))))
     return actions
 

@@ -101,13 +101,13 @@ def test_demo_stops_cleanly_on_ctrl_c(tmp_path):
 
 
 def test_demo_params_carry_the_profile(tmp_path):
-    """`fivesix demo --profile default`: the tracker of the written params file runs it; without
-    --profile the shipped file's profile stays."""
+    """`fivesix demo --profile seed`: the tracker of the written params file runs it; without
+    --profile the shipped file's profile (default) stays."""
     import yaml
 
     from fivesix_tracking.demo import write_params
 
-    path, _ = write_params(tmp_path, 1, 1, 5.0, "default")
-    assert yaml.safe_load(path.read_text())["tracker"]["ros__parameters"]["profile"] == "default"
-    path, _ = write_params(tmp_path, 1, 1, 5.0)
+    path, _ = write_params(tmp_path, 1, 1, 5.0, "seed")
     assert yaml.safe_load(path.read_text())["tracker"]["ros__parameters"]["profile"] == "seed"
+    path, _ = write_params(tmp_path, 1, 1, 5.0)  # the shipped file runs the default (DESIGN "Profiles")
+    assert yaml.safe_load(path.read_text())["tracker"]["ros__parameters"]["profile"] == "default"

@@ -57,7 +57,10 @@ PARAMS_FILE = REPO / "config" / "workcell.yaml"
 NODES = "fivesix_tracking.nodes."
 CAMERAS = [f"kinect2_{k}" for k in (1, 2, 3, 4)]
 DEADLINE = 45.0
-BONE = 0.27  # the seed profile's bone lengths (config/workcell.yaml)
+# The shipped params file runs the default profile; the tests of the tracker's exact geometry (fixed
+# torso, 27 cm bones, no sigma, the fallback prediction) ask for the seed, which has it (DESIGN "Profiles").
+SEED = ["-p", "tracker:profile:=seed"]
+BONE = 0.27  # the seed profile's bone lengths
 RADIUS = 0.05  # the seed's cylinder radius
 # the envelope (config/workcell.yaml, tracker/envelope.py's EnvelopeConfig): margin, hand, hand speed,
 # horizon, and the bone lengths a reach sphere assumes
@@ -189,7 +192,8 @@ def test_tracker_node_marks_missing_joints(tmp_path):
         pred = probe.subscribe("/fivesix/arm_cylinders_predicted", MarkerArray)
         status = probe.subscribe("/fivesix/status", String)
         pub = probe.node.create_publisher(PointCloud2, "/fivesix/person/points", 10)
-        node = NodeProcess.module(NODES + "tracker_node", ["--params-file", str(PARAMS_FILE)], tmp_path, "tracker")
+        node = NodeProcess.module(NODES + "tracker_node", ["--params-file", str(PARAMS_FILE), *SEED], tmp_path,
+                                  "tracker")
         try:
             probe.spin_until(lambda: pub.get_subscription_count() > 0 and all(
                 s.get_publisher_count() > 0 for s in probe.subs.values()), DEADLINE, "the tracker to match",
@@ -443,7 +447,7 @@ def test_segmenter_nodes_are_the_core_call(tmp_path):
 
 # ------------------------------------------------------------------------------ the whole graph
 class Graph:
-    """The seven node processes and a probe hearing all outputs."""
+    """The seven node processes and a probe hearing all outputs (the tracker on the seed profile)."""
 
     def __init__(self, workdir: Path) -> None:
         self.workdir = workdir
@@ -465,7 +469,7 @@ class Graph:
         for c in CAMERAS:
             self.start_segmenter(c)
         self.start("fusion", "fusion_node", [])
-        self.start("tracker", "tracker_node", [])
+        self.start("tracker", "tracker_node", SEED)  # test_joints_and_cylinders checks the seed's geometry
         self.start("synthetic_workcell", "synthetic_workcell_node",
                    ["-p", "fps:=5.0", "-p", "frames:=15", "-p", "loop:=true", "-p", "wait_for_subscribers:=1"])
 

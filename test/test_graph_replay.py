@@ -167,7 +167,9 @@ class LiveRun:
                                          overrides={"fusion": {"camera_timeout": 60.0},
                                                     # the bag's own stamps on today's clock (no sim time): the
                                                     # fail-safe's age limit off, this test compares the joints
-                                                    "tracker": {"max_latency": 1.0e9, "stale_after": 1.0e9,
+                                                    # the seed, as the offline run it is compared with
+                                                    "tracker": {"profile": "seed",
+                                                                "max_latency": 1.0e9, "stale_after": 1.0e9,
                                                                 "input_timeout": 60.0}})
         self.env = graph_env(workdir / "ros_log")
         self.procs: dict[str, NodeProcess] = {}

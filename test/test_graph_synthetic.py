@@ -197,7 +197,7 @@ def test_launch_exits_non_zero_when_a_child_fails(tmp_path):
     err = launcher.stderr
     assert code == 1, err
     assert f"[player] error: {tmp_path / 'no_bag'}: no such bag" in err
-    assert "[launch] player exited with code 2; stopping the graph" in err
+    assert "[launch] player exited with code 2; a source is not restarted: stopping the graph" in err
     assert "Traceback" not in err
 
 

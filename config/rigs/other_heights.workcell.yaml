@@ -187,7 +187,8 @@ tracker:
     # The subject's fixed chest, neck, head and shoulders (thesis 3.3.4): a body.yaml as
     # `fivesix synth` writes it (-p tracker:body_config:=DIR/body.yaml), or, when body_config is empty,
     # the body.* values below: subject 1 (the default synthetic sequence), measured by hand
-    # (about 2 cm off), workcell frame (m).
+    # (about 2 cm off), workcell frame (m). The seed needs it; the default estimates the torso from
+    # the cloud (body_prior: true takes this body as fixed).
     body_config: ""
     body:
       chest: [0.0355, -0.033, 1.2997]
@@ -195,10 +196,10 @@ tracker:
       head: [0.0131, -0.0365, 1.6227]
       right_shoulder: [0.0355, -0.2133, 1.3675]
       left_shoulder: [0.0183, 0.1424, 1.3872]
-    profile: seed                     # seed (the thesis, faithfully) or default (our best)
-    # The profile's values (DESIGN "Profiles"; these are the seed's). Uncomment a line to
+    profile: default                  # default (our best; DESIGN "Profiles") or seed (the thesis, faithfully, for comparison)
+    # The profile's values, listed with the seed's (the default's own: tracker/profiles.py). Uncomment a line to
     # override it: a value set here holds whatever the profile, so switching to
-    # profile: default changes only what is not set here.
+    # profile: seed changes only what is not set here.
     # particles: 50                     # per filter (thesis 4.5)
     # sigma_el: 0.2                     # motion noise of the elevation (rad)
     # sigma_az: 0.2                     # motion noise of the azimuth (rad)
