@@ -44,6 +44,10 @@ class GuardReport:
         return f"{self.topic}: {self.count} expected publisher(s)"
 
 
+#: the graph API's node name for a publisher whose node is not known yet (rmw_dds_common)
+UNKNOWN_NAME = "_NODE_NAME_UNKNOWN_"
+
+
 def _full(namespace: str, name: str) -> str:
     ns = namespace.rstrip("/")
     return f"{ns}/{name}" if ns else f"/{name}"
@@ -65,8 +69,10 @@ class TopicGuard:
     def check(self, publishers: Iterable[tuple[str, str]]) -> GuardReport:
         """``publishers``: (node namespace, node name) of each publisher on the topic now (the
         graph API's ``get_publishers_info_by_topic``; one entry per publisher, a node may have
-        several)."""
-        pubs = list(publishers)
+        several; one whose node is not known yet, :data:`UNKNOWN_NAME`, is left out until it is)."""
+        # a publisher discovered before its participant's node names is listed under these for
+        # a moment (Fast DDS): not yet known, so neither expected nor unexpected
+        pubs = [(ns, n) for ns, n in publishers if n != UNKNOWN_NAME]
         unexpected = sorted({_full(ns, n) for ns, n in pubs
                              if not any(self._matches(w, ns, n) for w in self.expected)})
         missing = tuple(w for w in self.expected if not any(self._matches(w, ns, n) for ns, n in pubs))

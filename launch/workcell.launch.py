@@ -40,7 +40,7 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from fivesix_tracking.hosts import ROLES, HostsError, parse_peers
-from fivesix_tracking.launcher import PACKAGE, SOURCES, LaunchError, graph_plan
+from fivesix_tracking.launcher import PACKAGE, SOURCES, LaunchError, clean_stale_shm, graph_plan
 from fivesix_tracking.supervision import (DEGRADE, MEANWHILE, POLICY, ROS2_LAUNCH_DELAY_S, SOURCE, exit_text,
                                           node_role)
 
@@ -53,6 +53,8 @@ def _on_exit(name: str, spec_name: str, exits: list, event, context):
     if context.is_shutdown:
         return None  # the graph is stopping: every node ends
     code = event.returncode
+    if code is not None and code < 0:  # killed: its Fast DDS shared-memory files stay (ROS_NOTES)
+        clean_stale_shm()
     role = node_role(spec_name)
     what = f"{name} {exit_text(code)}"
     if role == SOURCE:

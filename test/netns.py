@@ -109,3 +109,48 @@ class Hosts:
         rows = [ln.split() for ln in r.stdout.splitlines() if ln.startswith("Udp:")]
         head, vals = rows[0], rows[1]
         return int(vals[head.index("RcvbufErrors")])
+
+    def udp_socket_drops(self, host: str) -> list[dict]:
+        """Every UDP socket in ``host``'s namespace that dropped datagrams (``/proc/net/udp``'s
+        ``drops``: its receive buffer was full), with its local address, receive queue, buffer
+        size (``SO_RCVBUF`` as the kernel set it, from ``ss -m``) and the process that owns it
+        (a node's ``__node:=`` name, else its command), to tell which socket overflows."""
+        r = subprocess.run([*self.prefix(host), "cat", "/proc/net/udp", "/proc/net/udp6"], capture_output=True,
+                           text=True, timeout=10, check=False)
+        rows = []
+        for ln in r.stdout.splitlines()[1:]:
+            f = ln.split()
+            if len(f) < 13 or not f[0].endswith(":") or int(f[12]) == 0:
+                continue
+            addr, port = f[1].rsplit(":", 1)
+            rows.append({"local": f"{addr}:{int(port, 16)}", "rx_queue": int(f[4].split(":")[1], 16),
+                         "drops": int(f[12]), "inode": int(f[9])})
+        owners = _socket_owners({row["inode"] for row in rows})
+        for row in rows:
+            row["owner"] = owners.get(row.pop("inode"), "?")
+        return rows
+
+
+def _socket_owners(inodes: set[int]) -> dict[int, str]:
+    """inode -> the owning process (its ``__node:=`` name, else its command's first words)."""
+    out: dict[int, str] = {}
+    if not inodes:
+        return out
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            fds = list((proc / "fd").iterdir())
+            argv = (proc / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        name = next((a.decode(errors="replace").split(":=", 1)[1] for a in argv if a.startswith(b"__node:=")),
+                    " ".join(a.decode(errors="replace") for a in argv[:3]))
+        for fd in fds:
+            try:
+                link = os.readlink(fd)
+            except OSError:
+                continue
+            if link.startswith("socket:[") and int(link[8:-1]) in inodes:
+                out[int(link[8:-1])] = f"{name} (pid {proc.name})"
+    return out

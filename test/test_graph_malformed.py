@@ -135,6 +135,8 @@ class Rig:
                 "-p", "segmenter_kinect2_1:segmenter.diagnostics_period:=0.2"], workdir, "segmenter"),
             "fusion": NodeProcess.module(NODES + "fusion_node", [
                 *common, "-r", f"{FUSED}:={FUSION_OUT}", "-p", "fusion:camera_timeout:=60.0",
+                # the probe publishes the person clouds here (fusion's guard expects segmenter_<camera>)
+                "-p", "fusion:expected_input_publishers:=[malformed_probe]",
                 "-p", "fusion:log_throttle:=0.0", "-p", "fusion:diagnostics_period:=0.2"], workdir, "fusion"),
             "tracker": NodeProcess.module(NODES + "tracker_node", [
                 *common, "-p", "tracker:input_timeout:=60.0", "-p", "tracker:log_throttle:=0.0",

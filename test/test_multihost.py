@@ -164,9 +164,11 @@ def test_graph_split_over_two_hosts(tmp_path):
                   also=lambda: _alive(procs, tmp_path))
             t0 = time.time()
             errors0 = hosts.udp_receive_errors("b")  # over the running graph's window, start-up left out
+            sockets0 = hosts.udp_socket_drops("b")
             _wait(lambda: time.time() > t0 + WINDOW_S, WINDOW_S + 5, "the split window")
             rate, p50 = _joint_stats(probe.rows, t0, t0 + WINDOW_S)
             errors = hosts.udp_receive_errors("b") - errors0
+            sockets = hosts.udp_socket_drops("b")  # which socket overflowed (drops since it was opened)
 
             # a 5 s link outage
             down_at = time.time()
@@ -186,14 +188,16 @@ def test_graph_split_over_two_hosts(tmp_path):
     (tmp_path / "multihost.json").write_text(json.dumps({
         "baseline_rate_hz": round(base_rate, 2), "baseline_latency_p50_ms": round(base_p50, 1),
         "split_rate_hz": round(rate, 2), "split_latency_p50_ms": round(p50, 1), "udp_rcvbuf_errors": errors,
-        "back_after_link_up_s": round(back_at - up_at, 2)}))
+        "back_after_link_up_s": round(back_at - up_at, 2), "udp_sockets_with_drops_at_window_start": sockets0,
+        "udp_sockets_with_drops": sockets}))
     assert codes == {"cameras": 0, "robot": 0}, [(tmp_path / f"{n}.log").read_text()[-2000:] for n in codes]
     assert rate >= 0.8 * base_rate, (rate, base_rate)
     assert p50 <= base_p50 + 50.0, (p50, base_p50)
     # Not asserted (issue 15 asks for none): run alone this test counts 0, inside the whole suite
     # 68-80 in 12 s (a start-up overrun of a socket on the robot's host, not found yet); the
     # count is in multihost.json and the note, never hidden
-    print(f"UDP receive-buffer errors on the robot's host over the window: {errors}")
+    print(f"UDP receive-buffer errors on the robot's host over the window: {errors}; sockets with drops: "
+          f"{json.dumps(sockets)}")
     lost = [r["t"] for r in rows if r.get("event") == "input_lost" and r["t"] > down_at]
     around = [{**r, "t": round(r["t"] - down_at, 3)} for r in rows if down_at - 0.5 < r.get("t", 0) < down_at + 3]
     (tmp_path / "around_flap.json").write_text(json.dumps(around))

@@ -322,6 +322,76 @@ def test_live_source_starts_the_algorithm_nodes_only(prefix, tmp_path):
     assert_clean_stop(run, code, len(names))
 
 
+# ------------------------------------------------------------------------------ a node that dies
+def _pid_of_node(run: Launch, node: str) -> int | None:
+    """The pid of the process launch runs node ``node`` in (``__node:=<node>`` on its command line)."""
+    for pid in run.pids().values():
+        try:
+            argv = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if f"__node:={node}".encode() in argv:
+            return pid
+    return None
+
+
+def test_a_killed_segmenter_is_respawned_and_rejoins(prefix, tmp_path):
+    """launch_ros respawns a SIGKILLed segmenter (``respawn``, ``respawn_delay``; the policy of
+    fivesix_tracking.supervision): launch names it and says it restarts it, fusion's sets lack
+    the camera meanwhile, the camera rejoins, the graph goes on; the dead process's Fast DDS
+    segments are removed; a SIGINT then stops everything cleanly."""
+    import json
+
+    from geometry_msgs.msg import PoseArray
+    from std_msgs.msg import String
+
+    names = expected_nodes("synthetic")
+    cams = cameras_of(PARAMS)
+
+    def sets() -> list[dict]:
+        return [d for d in (json.loads(m.data) for m in status) if d.get("node") == "fusion" and d.get("event") == "set"]
+
+    with Probe(DOMAIN_ID) as probe:
+        joints = probe.subscribe("/fivesix/joints", PoseArray)
+        status = probe.subscribe("/fivesix/status", String, depth=2000)
+        run = Launch(prefix, tmp_path, "source:=synthetic")
+        try:
+            wait_for_graph(probe, run, names, joints, 3)
+            probe.spin_until(lambda: any(s["cameras"] == cams for s in sets()), timeout=START_DEADLINE_S,
+                             what="a set of every camera", also=run.alive)
+            victim = _pid_of_node(run, "segmenter_kinect2_2")
+            assert victim is not None, run.pids()
+            run.note_shm()
+            n = len(sets())
+            os.kill(victim, signal.SIGKILL)
+            probe.spin_until(lambda: "segmenter_kinect2_2 was killed by SIGKILL; restarting it in" in run.text,
+                             timeout=60, what="launch to say it restarts the segmenter", also=run.alive)
+            probe.spin_until(lambda: _pid_of_node(run, "segmenter_kinect2_2") not in (None, victim), timeout=60,
+                             what="the segmenter respawned", also=run.alive)
+            probe.spin_until(lambda: any("kinect2_2" in s["missing_cameras"] for s in sets()[n:]), timeout=60,
+                             what="sets without kinect2_2", also=run.alive)
+            k = next(i for i, s in enumerate(sets()) if i >= n and "kinect2_2" in s["missing_cameras"])
+            probe.spin_until(lambda: run.note_shm() or any(s["cameras"] == cams for s in sets()[k:]),
+                             timeout=START_DEADLINE_S, what="kinect2_2 back in the fused sets", also=run.alive)
+            n_joints = len(joints)
+            probe.spin_until(lambda: len(joints) > n_joints, timeout=60, what="joints after the rejoin",
+                             also=run.alive)
+            for pid in run.pids().values():  # DEBUG
+                print(pid, [ln for ln in Path(f"/proc/{pid}/status").read_text().splitlines() if ln.startswith("Sig")])
+            run.note_shm()
+            run.proc.send_signal(signal.SIGINT)
+            code = run.wait()
+        finally:
+            run.close()
+    text = run.text
+    assert code == 0, text[-6000:]
+    died = re.findall(r"process has died \[pid (\d+), exit code (-?\d+)", text)
+    assert died == [(str(victim), "-9")], died  # only the victim, and only once
+    for bad in ("escalating to", "Traceback", "stopping the graph"):
+        assert bad not in text, f"{bad!r} in the launch output:\n{text[-6000:]}"
+    assert_no_shm_left(run)
+
+
 # ------------------------------------------------------------------------------ stops
 def _handles_stop(pid: int) -> bool:
     """Whether ``pid`` has handlers for SIGINT and SIGTERM (/proc/<pid>/status SigCgt). Before

@@ -30,3 +30,11 @@ def test_a_namespaced_expectation_matches_only_that_namespace():
 def test_one_node_with_two_publishers_is_one_name():
     r = TopicGuard("/x", ["a"]).check([("/", "b"), ("/", "b")])
     assert r.unexpected == ("/b",) and r.count == 2
+
+
+def test_a_publisher_whose_node_is_not_known_yet_is_left_out():
+    from fivesix_tracking.topic_guard import UNKNOWN_NAME
+
+    g = TopicGuard("/kinect2_1/person/points", ["segmenter_kinect2_1"])
+    r = g.check([("/", "segmenter_kinect2_1"), ("_NODE_NAMESPACE_UNKNOWN_", UNKNOWN_NAME)])
+    assert r.ok and r.count == 1

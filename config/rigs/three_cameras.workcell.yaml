@@ -58,6 +58,7 @@
       inter_message_lower_bound: 0.1
       diagnostics_period: 1.0         # s between /diagnostics messages
       log_throttle: 5.0               # s: at most one warning per kind of dropped input
+      min_valid_depth: 0.02           # a depth image with less depth than this share of pixels (all zero, NaN) is a blind camera: reported, not segmented
       detection:
         colour:                       # colour seeds (thesis 3.2.1.1.1-2)
           gown: {h: [93, 126], s: [60, 255], v: [40, 255]}      # blue gown, HSV box
@@ -166,6 +167,8 @@ fusion:
     outlier_std_ratio: 1.0            # its threshold in standard deviations (Threshold)
     knn_cell_m: 0.0                   # k-NN grid cell (m; 0 = automatic)
     knn_max_search_m: 0.1             # k-NN search radius (m)
+    # any other node publishing a camera's person cloud is an error: that camera is not fused while it lasts
+    expected_input_publishers: ["segmenter_{camera}"]
     diagnostics_period: 1.0           # s between /diagnostics messages
     log_throttle: 5.0                 # s: at most one warning per kind
 

@@ -51,12 +51,22 @@ without them (``nonfinite_points`` per camera, ``dropped_nonfinite_points`` in t
 throttled warning). An empty cloud is valid: that camera sees nobody, and it is fused as zero
 points (the set names it among its ``cameras``).
 
+Spoofing (issue 15; the wheels' Fast DDS has no security plugins): each camera's topic may be
+published only by ``expected_input_publishers`` (``segmenter_{camera}``), looked up in the ROS
+graph on its clouds (at most every 0.1 s) and every second. While another node publishes there,
+no cloud of that topic is fused (which publisher sent a message cannot be told, so none is
+trusted; ``dropped_spoofed``): the rogue can neither inject points nor starve the other
+cameras (its stamps never reach the sets), the camera goes stale and is fused without, and it
+is an ERROR in the log, on ``/fivesix/status`` (``unexpected_publisher`` with the names, then
+``publishers_ok``; ``spoofed_cameras`` in every set) and in ``/diagnostics``. A rogue that takes
+the segmenter's own node name is not caught by this: that takes SROS2 (README).
+
 Sets are fused in a worker thread, in stamp order: a set emitted while the previous one is
 still being fused replaces the one waiting (``skipped_busy``), so an overloaded machine skips
 sets instead of queueing stale ones.
 
 Parameters (read-only): ``slop``, ``timeout``, ``camera_timeout`` (s), ``min_cameras``,
-``diagnostics_period``, ``log_throttle`` (s), and every field of
+``diagnostics_period``, ``log_throttle`` (s), ``expected_input_publishers``, and every field of
 :class:`~fivesix_tracking.fusion.FusionConfig` under its own name (``voxel_size_m``,
 ``outlier_filter``, ...); ``workcell_frame`` and the camera table come from the ``/**`` block.
 """
@@ -74,6 +84,7 @@ from typing import Any
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 
@@ -81,6 +92,7 @@ from ..fusion import CloudFusion, FusionConfig, FusionError
 from ..set_assembler import SetAssembler
 from ..set_fusion import SetFusion
 from ..stamp_restart import StampRestart
+from ..topic_guard import TopicGuard
 from . import msgs, raw
 from .qos import RELIABLE_QOS
 from ..warm_up import warm_up_fusion
@@ -109,7 +121,12 @@ PARAMS = (
           check=lambda v: v > 0, expected="seconds > 0"),
     Param("log_throttle", 5.0, "at most one warning per this many seconds per kind",
           check=lambda v: v >= 0, expected="seconds >= 0"),
+    Param("expected_input_publishers", ["segmenter_{camera}"], "the only nodes that may publish a camera's "
+          "person cloud ({camera}: the camera's name); while another one does, that camera is not fused and it is "
+          "reported as an error (empty: not checked)", type=Parameter.Type.STRING_ARRAY),
 )
+GUARD_RECHECK_S = 0.1  # a camera's publishers are looked up again at most this often (on its clouds)
+GUARD_PERIOD_S = 1.0  # ... and at least this often (timer)
 
 FUSION_DESCRIPTIONS = {
     "voxel_size_m": "voxel-grid edge before/after the outlier filter (m; 0 = no voxel grid)",
@@ -176,6 +193,18 @@ class FusionNode(FivesixNode):
         self.fuse_errors = 0
         self.worker = LatestWorker(self._fuse, "fuse", self._fuse_failed)
         self._rebuild()
+        # spoofing (issue 15): who publishes each camera's cloud (the ROS graph API)
+        patterns = [w for w in p.expected_input_publishers if w]
+        try:
+            self.input_guards = {c.name: TopicGuard(f"/{c.base_name}/person/points",
+                                                    [w.format(camera=c.name) for w in patterns])
+                                 for c in self.cameras} if patterns else {}
+        except (KeyError, IndexError, ValueError) as exc:
+            raise ParameterError(f"parameter 'expected_input_publishers': node names with at most {{camera}} in them, "
+                                 f"got {list(p.expected_input_publishers)!r} ({type(exc).__name__}: {exc})") from None
+        self.spoofed: dict[str, str] = {}  # camera -> the guard's complaint, while it lasts
+        self.guard_checked: dict[str, float] = {}  # camera -> monotonic s of its last look-up
+        self.dropped_spoofed = {c: 0 for c in self.order}
 
         self.pub = self.create_publisher(PointCloud2, OUT_TOPIC, RELIABLE_QOS)
         self.pub_status = self.create_publisher(String, STATUS_TOPIC, RELIABLE_QOS)
@@ -188,6 +217,8 @@ class FusionNode(FivesixNode):
             self.create_subscription(PointCloud2, topic, cb, RELIABLE_QOS, raw=True)  # CDR bytes: nodes/raw.py
         self.create_timer(CHECK_PERIOD_S, self.check_cameras)
         self.create_timer(p.diagnostics_period, self.publish_diagnostics)
+        if self.input_guards:
+            self.create_timer(GUARD_PERIOD_S, self.check_publishers)
         self.get_logger().info(
             f"fusing {', '.join(self.order)} into {OUT_TOPIC} (frame {p.workcell_frame}; slop {p.slop:g} s, "
             f"timeout {p.timeout:g} s, camera timeout {p.camera_timeout:g} s)")
@@ -219,6 +250,9 @@ class FusionNode(FivesixNode):
             MessageError: bytes that do not decode, a cloud that cannot be read or is in another frame
                 (dropped by the caller).
         """
+        if self.input_guards and not self._guard_ok(camera):
+            self.dropped_spoofed[camera] += 1  # whose it is cannot be told: none of the topic's clouds is fused
+            return
         msg = raw.point_cloud(data, topic)
         xyz, nonfinite = msgs.cloud_to_points(msg, topic, frame_id=self.by_name[camera].frame_id)
         stamp = msgs.header_ns(msg)
@@ -273,7 +307,8 @@ class FusionNode(FivesixNode):
         cams = [c for c in self.order if c in members]
         self.last_set = {"node": NODE_NAME, "event": "set", "stamp_ns": stamp, "cameras": cams,
                          "missing_cameras": [c for c in self.order if c not in members],
-                         "stale_cameras": stale, "points": len(fused.points),
+                         "stale_cameras": stale, "spoofed_cameras": [c for c in self.order if c in self.spoofed],
+                         "points": len(fused.points),
                          "points_merged": int(fused.n_merged), "fuse_ms": round(self.fuse_ms[-1], 2),
                          "rate_hz": round(self.sets.rate(), 2), "skipped_busy": self.worker.replaced}
         self.pub_status.publish(msgs.json_string(self.last_set))
@@ -282,6 +317,38 @@ class FusionNode(FivesixNode):
         self.fuse_errors += 1
         self.get_logger().error(f"fusion failed on a set ({self.fuse_errors} so far): {type(exc).__name__}: {exc}",
                                 throttle_duration_sec=self.p.log_throttle or None)
+
+    # ------------------------------------------------------------------ spoofing
+    def _guard_ok(self, camera: str, now: float | None = None) -> bool:
+        """Whether ``camera``'s person-cloud topic has no publisher but the expected one (looked up
+        at most every :data:`GUARD_RECHECK_S`); a change is logged and reported on
+        ``/fivesix/status`` (``unexpected_publisher`` / ``publishers_ok``)."""
+        now = time.monotonic() if now is None else now
+        if now - self.guard_checked.get(camera, -math.inf) < GUARD_RECHECK_S:
+            return camera not in self.spoofed
+        self.guard_checked[camera] = now
+        guard = self.input_guards[camera]
+        report = guard.check((i.node_namespace, i.node_name) for i in self.get_publishers_info_by_topic(guard.topic))
+        was = self.spoofed.get(camera)
+        if report.ok:
+            if was is not None:
+                del self.spoofed[camera]
+                self.get_logger().info(f"{guard.topic}: only the expected publisher again; {camera} fused again")
+                self._publish_change("publishers_ok", camera)
+            return True
+        text = report.text()
+        if text != was:
+            self.spoofed[camera] = text
+            self.get_logger().error(f"{text}; {camera} is not fused while it lasts (its clouds cannot be told "
+                                    "from the other publisher's)")
+            self._publish_change("unexpected_publisher", camera, unexpected_publishers=list(report.unexpected))
+        return False
+
+    def check_publishers(self) -> None:
+        """Look every camera's publishers up (timer: also for a camera whose clouds stopped)."""
+        now = time.monotonic()
+        for camera in self.input_guards:
+            self._guard_ok(camera, now)
 
     # ------------------------------------------------------------------ camera health
     def stale(self) -> list[str]:
@@ -316,10 +383,11 @@ class FusionNode(FivesixNode):
         for c in gone:
             self._publish_change("camera_stale", c)
 
-    def _publish_change(self, event: str, camera: str) -> None:
+    def _publish_change(self, event: str, camera: str, **more: Any) -> None:
         self.pub_status.publish(msgs.json_string({
             "node": NODE_NAME, "event": event, "camera": camera, "stamp_ns": self.last_in_ns,
-            "active_cameras": [c for c in self.order if c in self.active], "stale_cameras": self.stale()}))
+            "active_cameras": [c for c in self.order if c in self.active], "stale_cameras": self.stale(),
+            "spoofed_cameras": [c for c in self.order if c in self.spoofed], **more}))
 
     def publish_diagnostics(self) -> None:
         """Publish one status per camera and the summary on ``/diagnostics`` (timer)."""
@@ -334,16 +402,22 @@ class FusionNode(FivesixNode):
             level = {"ok": "ok", "waiting": "warn", "stale": "warn"}[state]
             text = {"ok": "fused", "waiting": "no cloud yet",
                     "stale": f"silent for {silent:.1f} s: fused without it"}[state]
+            if c in self.spoofed:
+                level, text = "error", f"{self.spoofed[c]}: not fused"
             statuses.append(msgs.diagnostic_status(
                 f"fusion: {c}", level, text,
                 {"state": state, "rate_hz": self.rates[c].rate(now), "silent_s": silent,
                  "clouds": self.rates[c].count, "topic": f"/{self.by_name[c].base_name}/person/points",
-                 "dropped_bad_messages": bad[c], "nonfinite_points": self.nonfinite[c]},
+                 "dropped_bad_messages": bad[c], "nonfinite_points": self.nonfinite[c],
+                 "dropped_spoofed": self.dropped_spoofed[c]},
                 hardware_id=self.by_name[c].base_name))
         ms = list(self.fuse_ms)
         stale = self.stale()
         level = "ok" if not stale else ("error" if len(stale) == len(self.order) else "warn")
         text = "all cameras fused" if not stale else f"fusing without {', '.join(stale)}"
+        spoofed = [c for c in self.order if c in self.spoofed]
+        if spoofed:
+            level, text = "error", f"unexpected publisher(s) of {', '.join(spoofed)}: not fused; {text}"
         statuses.append(msgs.diagnostic_status(NODE_NAME, level, text, {
             "sets_published": self.sets.count, "rate_hz": self.sets.rate(now),
             "active_cameras": [c for c in self.order if c in self.active], "stale_cameras": stale,
@@ -353,7 +427,8 @@ class FusionNode(FivesixNode):
             "fuse_cpu_ms_mean": float(np.mean(self.fuse_cpu_ms)) if self.fuse_cpu_ms else math.nan,
             "dropped_late": self.dropped_late, "dropped_incomplete": self.dropped_incomplete,
             "skipped_busy": self.worker.replaced, "fuse_errors": self.fuse_errors,
-            "dropped_bad_messages": sum(bad.values()), "dropped_nonfinite_points": sum(self.nonfinite.values())}))
+            "dropped_bad_messages": sum(bad.values()), "dropped_nonfinite_points": sum(self.nonfinite.values()),
+            "spoofed_cameras": spoofed, "dropped_spoofed": sum(self.dropped_spoofed.values())}))
         self.pub_diag.publish(msgs.diagnostic_array(statuses, self.last_in_ns))
 
     def stop(self) -> None:

@@ -54,6 +54,14 @@ or a segmentation error drops that message with one throttled warning (the count
 and in ``/diagnostics``: ``dropped_bad_messages``). NaN points of the organised cloud are the
 Kinect's pixels without depth: no point there, not an error.
 
+Empty depth (issue 15): a depth image (or, with ``use_points``, an organised cloud) with less
+than ``segmenter.min_valid_depth`` (2%) of its pixels with depth (all zero; all NaN) is a
+blind camera, not one that sees nobody: it is not segmented, no person cloud goes out for it
+(fusion then fuses the other cameras and reports this one missing), it is counted
+(``dropped_empty_depth``) with a throttled warning, and ``/diagnostics`` says ``depth empty``
+at ERROR (WARN for a few such frames between good ones) with ``valid_depth_share`` and
+``empty_depth_streak``.
+
 The per-camera stage (camera_info -> segmenter, the stream pairing) is
 :class:`~fivesix_tracking.detection.camera_stage.CameraStage`, the offline pipeline's too; the
 shared node plumbing is in :mod:`.runtime` and :mod:`.workers`.
@@ -111,6 +119,9 @@ PARAMS = (
           check=lambda v: v > 0, expected="seconds > 0"),
     Param(PREFIX + "log_throttle", 5.0, "at most one warning per this many seconds per kind",
           check=lambda v: v >= 0, expected="seconds >= 0"),
+    Param(PREFIX + "min_valid_depth", 0.02, "a depth image (or organised cloud) with a smaller share of pixels "
+          "with depth is empty: the camera is blind, the frame is not segmented (no person cloud)",
+          check=lambda v: 0 <= v < 1, expected="a share in [0, 1)"),
 )
 
 #: Optional DetectionConfig fields (None = off) and their flat size: 0 a number, n a list.
@@ -283,6 +294,9 @@ class SegmenterNode(FivesixNode):
         self.last_points = 0
         self.last_stamp_ns = 0
         self.restart = StampRestart()  # per stream
+        self.empty_streak = 0  # depth images (or clouds) in a row without depth
+        self.valid_share = math.nan  # of the newest depth image
+        self.last_valid_depth_at: float | None = None  # monotonic
 
         self.pub_points = self.create_publisher(PointCloud2, self.out_points, RELIABLE_QOS)
         self.pub_mask = self.create_publisher(Image, self.out_mask, RELIABLE_QOS) if self.p.publish_mask else None
@@ -349,6 +363,8 @@ class SegmenterNode(FivesixNode):
         msg = raw.image(data, topic)
         depth = msgs.image_to_array(msg, topic, encodings=("16UC1", "mono16"), shape=self._shape(topic))
         stamp = msgs.header_ns(msg)
+        if not self._has_depth(topic, np.count_nonzero(depth), depth.size):
+            return
         self._restarted("depth", stamp)
         self._feed("depth", stamp, depth, msg.header.frame_id or self.cam.frame_id)
 
@@ -378,8 +394,29 @@ class SegmenterNode(FivesixNode):
         msg = raw.point_cloud(data, topic)
         xyz = msgs.cloud_to_xyz(msg, topic, shape=self._shape(topic))  # NaN pixels: no point, kept
         stamp = msgs.header_ns(msg)
+        z = xyz[..., 2]
+        if not self._has_depth(topic, np.count_nonzero(np.isfinite(z) & (z > 0)), z.size):
+            return
         self._restarted("points", stamp)
         self._feed("points", stamp, xyz)
+
+    def _has_depth(self, topic: str, valid: int, pixels: int) -> bool:
+        """Whether a depth image (or organised cloud) has depth; one without (all zero or NaN, or
+        less than ``min_valid_depth`` of it: a covered, blinded or failing camera) is counted
+        (``dropped_empty_depth``), warned about and not segmented: its camera is not "seeing
+        nobody" but blind, so no (empty) person cloud goes out and fusion reports the camera
+        missing; ``/diagnostics`` says so at ERROR."""
+        share = valid / pixels if pixels else 0.0
+        self.valid_share = share
+        if share >= self.p.min_valid_depth and valid > 0:
+            self.empty_streak = 0
+            self.last_valid_depth_at = time.monotonic()
+            return True
+        self.empty_streak += 1
+        self.drops.drop("empty_depth", f"{topic}: {100.0 * share:.1f}% of the pixels have depth (all zero or NaN; "
+                                       f"at least {100.0 * self.p.min_valid_depth:g}% expected): the camera is blind "
+                                       "or covered; not segmented, no person cloud published")
+        return False
 
     def _feed(self, stream: str, stamp: int, item: Any, frame_id: str = "") -> None:
         for frame in self.stage.add(stream, stamp, item, frame_id):
@@ -422,9 +459,18 @@ class SegmenterNode(FivesixNode):
             "segment_cpu_ms_mean": float(np.mean(self.segment_cpu_ms)) if self.segment_cpu_ms else math.nan,
             "last_status": self.last_status, "last_points": self.last_points,
             "dropped_bad_messages": bad, "skipped_busy": self.worker.replaced, **dropped,
-            "camera_info": self.stage.intrinsics is not None,
+            "camera_info": self.stage.intrinsics is not None, "valid_depth_share": self.valid_share,
+            "empty_depth_streak": self.empty_streak,
         }
-        level, text = ("warn", "no frames segmented recently") if silent else ("ok", f"segmenting at {rate:.1f} Hz")
+        blind = self.empty_streak > 0 and (self.last_valid_depth_at is None
+                                           or now - self.last_valid_depth_at > max(2.0, 3 * self.p.diagnostics_period))
+        if blind:
+            level, text = "error", (f"depth empty: the last {self.empty_streak} depth images have no depth (all zero or "
+                                    "NaN): camera blind or covered, no person cloud published")
+        elif self.empty_streak > 0:
+            level, text = "warn", f"{self.empty_streak} depth image(s) without depth just now (all zero or NaN)"
+        else:
+            level, text = ("warn", "no frames segmented recently") if silent else ("ok", f"segmenting at {rate:.1f} Hz")
         st = msgs.diagnostic_status(f"{self.get_name()}: {self.cam.name}", level, text, values,
                                     hardware_id=self.cam.base_name)
         self.pub_diag.publish(msgs.diagnostic_array([st], self.last_stamp_ns))
