@@ -87,3 +87,17 @@ def host_env(env: dict[str, str], role: str, peers: Sequence[str] = (), profile:
     if profile is not None and "FASTRTPS_DEFAULT_PROFILES_FILE" not in out and "FASTDDS_DEFAULT_PROFILES_FILE" not in out:
         out["FASTRTPS_DEFAULT_PROFILES_FILE"] = profile
     return out
+
+
+def profile_warning(env: dict[str, str], role: str, peers: Sequence[str] = (), profile: str | None = None) -> str | None:
+    """A line to log when a graph over hosts runs with a Fast DDS profile from the environment
+    other than the cross-host ``profile`` (e.g. the shared-memory ``config/fastdds_shm.xml``,
+    whose UDP has the kernel's default buffers: a split graph run so lost 157 datagrams in 12 s
+    to a full receive buffer on fusion's socket, test_multihost); None when all is well."""
+    if (role == "all" and not peers) or profile is None:
+        return None
+    used = env.get("FASTRTPS_DEFAULT_PROFILES_FILE") or env.get("FASTDDS_DEFAULT_PROFILES_FILE")
+    if not used or used == profile:
+        return None
+    return (f"Fast DDS profile {used} (from the environment) across hosts: {profile} gives UDP 4 MB socket "
+            "buffers; without them the clouds' bursts overrun the receive buffers (datagrams lost)")

@@ -48,7 +48,7 @@ from functools import partial
 from pathlib import Path
 from typing import Any, Callable, Iterator, Sequence
 
-from .hosts import HOSTS_PROFILE, HostsError, check_role, host_env, in_role
+from .hosts import HOSTS_PROFILE, HostsError, check_role, host_env, in_role, profile_warning
 from .params_check import check_params_file as params_problems
 from .shipped import shipped_file
 from .supervision import Supervisor
@@ -363,6 +363,9 @@ def graph_plan(source: str, *, bag: str | os.PathLike | None = None,
         raise LaunchError(f"nothing to launch for source {source!r} on role {role!r}")
     base = dict(os.environ if base_env is None else base_env)
     hosts_profile = shipped_file(HOSTS_PROFILE)
+    warning = profile_warning(base, role, list(peers), str(hosts_profile) if hosts_profile else None)
+    if warning is not None and not quiet:
+        log(f"warning: {warning}")
     full = graph_env(host_env(base, role, list(peers), str(hosts_profile) if hosts_profile else None))
     env = {k: v for k, v in full.items() if base.get(k) != v}
     return GraphPlan(source, bag_path, pf, tuple(instances), env)

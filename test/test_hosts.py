@@ -39,3 +39,15 @@ def test_host_env_keeps_what_the_user_set():
     base = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "FASTRTPS_DEFAULT_PROFILES_FILE": "/mine.xml"}
     env = host_env(base, "cameras", profile="/p/hosts.xml")
     assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST" and env["FASTRTPS_DEFAULT_PROFILES_FILE"] == "/mine.xml"
+
+
+def test_a_profile_from_the_environment_across_hosts_is_warned_about():
+    from fivesix_tracking.hosts import profile_warning
+
+    hosts = "/x/config/fastdds_hosts.xml"
+    shm = {"FASTRTPS_DEFAULT_PROFILES_FILE": "/x/config/fastdds_shm.xml"}
+    w = profile_warning(shm, "robot", ["10.0.0.1"], hosts)
+    assert w is not None and "fastdds_shm.xml (from the environment) across hosts" in w and "4 MB" in w
+    assert profile_warning(shm, "all", [], hosts) is None  # one host: the shared-memory profile is right
+    assert profile_warning({}, "robot", [], hosts) is None  # none set: the launcher picks the cross-host one
+    assert profile_warning({"FASTDDS_DEFAULT_PROFILES_FILE": hosts}, "cameras", [], hosts) is None

@@ -6,8 +6,10 @@ listener; DDS finds its way over the link with static peers and the cross-host p
 the whole graph in one namespace (the baseline, same params, same length):
 
 * the joints' rate at least 0.8x the baseline's and the latency p50 within its baseline + 50 ms;
-  the UDP receive-buffer errors on the robot's host are counted (multihost.json), not asserted:
-  within the whole suite there were 68-80 in the window, alone none (not found yet);
+  no UDP receive-buffer error on the robot's host over the window (multihost.json names any
+  socket that dropped, with its process). The launchers get no Fast DDS profile from this
+  process: other modules set the shared-memory one here for their probes, and inherited, it
+  gave the split graph the kernel's default UDP buffers (errors inside the whole suite only);
 * a 5 s link outage: ``input_lost`` announced on the robot's side within 1.5 s of the last
   joints, the joints back within 2 s of the link coming up, their stamps increasing after it;
 * every launcher exits 0 on SIGINT.
@@ -47,6 +49,13 @@ def _env(tmp: Path, extra: dict[str, str]) -> dict[str, str]:
     env.update({"ROS_DOMAIN_ID": str(1 + os.getpid() % 101), "ROS_LOG_DIR": str(tmp / "ros_log"),
                 "PYTHONUNBUFFERED": "1", **extra})
     env.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)  # the launcher's choice (SUBNET for a split graph)
+    # and its profile: other test modules set the shared-memory one in this process's environment
+    # for their probes (at collection), and a launcher keeps a profile it inherits; inside the whole
+    # suite the split graph then ran with the kernel's default UDP buffers (68-157 receive-buffer
+    # errors on fusion's socket in 12 s, none alone)
+    env.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
+    env.pop("FASTDDS_DEFAULT_PROFILES_FILE", None)
+    env.update({k: v for k, v in extra.items() if k.endswith("_PROFILES_FILE")})
     return env
 
 
@@ -193,11 +202,9 @@ def test_graph_split_over_two_hosts(tmp_path):
     assert codes == {"cameras": 0, "robot": 0}, [(tmp_path / f"{n}.log").read_text()[-2000:] for n in codes]
     assert rate >= 0.8 * base_rate, (rate, base_rate)
     assert p50 <= base_p50 + 50.0, (p50, base_p50)
-    # Not asserted (issue 15 asks for none): run alone this test counts 0, inside the whole suite
-    # 68-80 in 12 s (a start-up overrun of a socket on the robot's host, not found yet); the
-    # count is in multihost.json and the note, never hidden
     print(f"UDP receive-buffer errors on the robot's host over the window: {errors}; sockets with drops: "
           f"{json.dumps(sockets)}")
+    assert errors == 0, sockets  # the cross-host profile's 4 MB buffers (multihost.json names the socket)
     lost = [r["t"] for r in rows if r.get("event") == "input_lost" and r["t"] > down_at]
     around = [{**r, "t": round(r["t"] - down_at, 3)} for r in rows if down_at - 0.5 < r.get("t", 0) < down_at + 3]
     (tmp_path / "around_flap.json").write_text(json.dumps(around))
