@@ -124,7 +124,7 @@ def test_startup_errors_name_the_key(tmp_path):
 
     doc = params_doc()
     del doc["tracker"]["ros__parameters"]["body"]
-    cases["no_body"] = ("tracker_node", write_params(tmp_path / "nobody.yaml", doc), [],
+    cases["no_body"] = ("tracker_node", write_params(tmp_path / "nobody.yaml", doc), SEED,  # the default needs none
                         "[tracker] error: parameter 'body_config' is not set: the tracker needs the subject's body")
 
     cases["bad_value"] = ("tracker_node", PARAMS_FILE, ["-p", "tracker:particles:=0"],
@@ -581,12 +581,15 @@ def test_joints_and_cylinders(graph):
     for k, pa in enumerate(joints):
         stamp = msgs.header_ns(pa)
         j = msgs.pose_array_to_joints(pa)  # nine poses, DESIGN order
-        if stamp not in status or stamp not in cyl:  # the status goes out last: not here yet
+        if stamp not in status:  # the status goes out last: not here yet
             assert k >= len(joints) - 2
             continue
         s = status[stamp]
-        if s.get("event") == "input_lost":  # no cloud for input_timeout (e.g. while starting)
+        if s.get("event") == "input_lost":  # no cloud for input_timeout (e.g. while starting): no markers of its own
             assert np.isnan(j).all() and stamp > max(st for st in fused if st < stamp)
+            continue
+        if stamp not in cyl:  # not here yet
+            assert k >= len(joints) - 2
             continue
         assert stamp in fused and pa.header.frame_id == "workcell"  # the input's stamp, never now()
         assert s["missing_joints"] == [n for n, row in zip(JOINT_NAMES, j) if np.isnan(row).any()]

@@ -5,8 +5,8 @@
   left down (the graph goes on), fusion or the tracker out of restarts stop the graph; a source
   is never restarted (exit 0: the normal end);
 * the graph: ``fivesix launch --synthetic``, one segmenter SIGKILLed: the launcher logs it and
-  restarts it, fusion's sets go on without that camera (named missing) while it is down, the
-  camera rejoins the fused sets, the tracker keeps publishing, and a SIGINT ends everything with
+  restarts it, fusion's sets go on without that camera (named missing, in the tracker's status
+  too) while it is down, the camera rejoins the fused sets, the tracker keeps publishing, and a SIGINT ends everything with
   exit code 0.
 """
 
@@ -116,6 +116,10 @@ def test_a_killed_segmenter_is_restarted_and_rejoins(tmp_path):
             probe.spin_until(lambda: any("kinect2_2" in s["missing_cameras"] for s in sets(status)[n_sets:]),
                              DEADLINE, "sets without kinect2_2", also=running)
             k = next(i for i, s in enumerate(sets(status)) if i >= n_sets and "kinect2_2" in s["missing_cameras"])
+            # ... which the tracker's status says too
+            probe.spin_until(lambda: any("kinect2_2" in s.get("missing_cameras", [])
+                                         for s in tracker_statuses(status)[n_tracker:]),
+                             DEADLINE, "the tracker's status naming kinect2_2 missing", also=running)
             # ... and it rejoins
             probe.spin_until(lambda: any(s["cameras"] == CAMERAS for s in sets(status)[k:]), DEADLINE,
                              "kinect2_2 back in the fused sets", also=running)

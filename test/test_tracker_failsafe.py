@@ -63,8 +63,10 @@ def arm_radius(arr: MarkerArray) -> list[float]:
 
 
 @pytest.fixture
-def tracker(tmp_path):
-    """A probe with the tracker's topics subscribed, a publisher of fused clouds, the node."""
+def tracker(tmp_path, request):
+    """A probe with the tracker's topics subscribed, a publisher of fused clouds, the node (the
+    shipped params file's profile, the default, unless the test asks for another: ``indirect``)."""
+    profile = getattr(request, "param", None)
     with Probe(name="fusion") as probe:  # the fused cloud's expected publisher
         subs = {"joints": probe.subscribe("/fivesix/joints", PoseArray),
                 "cyl": probe.subscribe("/fivesix/arm_cylinders", MarkerArray),
@@ -72,7 +74,9 @@ def tracker(tmp_path):
                 "diag": probe.subscribe("/diagnostics", DiagnosticArray)}
         pub = probe.node.create_publisher(PointCloud2, IN, 10)
         node = NodeProcess.module(NODE, ["--params-file", str(PARAMS_FILE), "-p", "tracker:log_throttle:=0.0",
-                                         "-p", "tracker:diagnostics_period:=0.3"], tmp_path, "tracker")
+                                         "-p", "tracker:diagnostics_period:=0.3",
+                                         *(["-p", f"tracker:profile:={profile}"] if profile else [])],
+                                  tmp_path, "tracker")
         try:
             probe.spin_until(lambda: pub.get_subscription_count() > 0 and all(
                 s.get_publisher_count() > 0 for s in probe.subs.values()), DEADLINE, "the tracker to match",
@@ -83,6 +87,10 @@ def tracker(tmp_path):
             assert code == 0 and "Traceback" not in node.stderr, node.stderr
 
 
+# the clouds here are bare arms around the seed's start pose, which the seed (a fixed torso) tracks
+# from the first cloud; the default finds its torso in the cloud and has none here. The fail-safe
+# (failsafe.py, the node's heartbeat) is the same code for both profiles.
+@pytest.mark.parametrize("tracker", ["seed"], indirect=True)
 def test_heartbeat_before_input_then_input_lost_keeps_a_growing_envelope(tracker):
     probe, pub, subs, node = tracker
     probe.spin_until(lambda: len(statuses(subs["status"])) >= 5, DEADLINE, "heartbeats before any input")

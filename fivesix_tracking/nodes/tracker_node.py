@@ -36,7 +36,10 @@ orientation); it is never dropped (the array always has nine poses) nor frozen a
      "unsure_joints": ["right_elbow", ..], "torso_confidence": 0.8, "unsure_reasons": ["torso_jump"]}
 
 (``rate_hz``: frames tracked per second over the last 5 s, the effective rate; ``skipped_busy``:
-clouds dropped so far because a newer one was waiting: load shedding, see below)
+clouds dropped so far because a newer one was waiting: load shedding, see below;
+``missing_cameras``: the cameras fusion's set of this stamp lacked, from fusion's statuses on
+``/fivesix/status``, ``cameras_known`` false when that set's was not heard and the newest one's
+before it is given; a camera down, blind or spoofed shows here)
 
 (the envelope keys: below; the last three only from a tracker that says how sure it is, the
 ``default``: :func:`~fivesix_tracking.tracker.result.unsure_status`; an unsure joint's envelope
@@ -161,11 +164,13 @@ tracker:body_config:=DIR/body.yaml``.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import re
 import sys
 import threading
 import time
+from collections import deque
 from typing import Any
 
 import numpy as np
@@ -422,6 +427,8 @@ class TrackerNode(FivesixNode):
         self.lock = threading.Lock()  # one frame's outputs, or the person-lost ones, at a time
         self.worker = LatestWorker(self._track, "track", self._track_failed)
 
+        self.fusion_sets: deque[tuple[int, list, list]] = deque(maxlen=32)  # fusion's sets: stamp, missing, spoofed
+        self.create_subscription(String, STATUS_TOPIC, self.on_status, RELIABLE_QOS)
         self.callback = drop_bad_messages(self, IN_TOPIC, self.on_cloud, p.log_throttle)
         self.create_subscription(PointCloud2, IN_TOPIC, self.callback, RELIABLE_QOS, raw=True)  # CDR: nodes/raw.py
         self.create_timer(1.0 / p.status_rate, self.heartbeat)
@@ -439,6 +446,34 @@ class TrackerNode(FivesixNode):
 
 
     # ------------------------------------------------------------------ per cloud
+    def on_status(self, msg: String) -> None:
+        """Fusion's set statuses on ``/fivesix/status``: which cameras each fused cloud lacks, for
+        this node's own status (``missing_cameras``; informative: the fail-safe does not rest on
+        it)."""
+        if '"fusion"' not in msg.data or '"set"' not in msg.data:
+            return
+        try:
+            d = json.loads(msg.data)
+        except ValueError:
+            return
+        if isinstance(d, dict) and d.get("node") == "fusion" and d.get("event") == "set":
+            self.fusion_sets.append((d.get("stamp_ns"), list(d.get("missing_cameras") or []),
+                                     list(d.get("spoofed_cameras") or [])))
+
+    def _cameras_status(self, stamp: int) -> dict[str, Any]:
+        """``missing_cameras`` (and ``spoofed_cameras``) of the fused set of ``stamp`` (else of the
+        newest set fusion reported before it) and ``cameras_known`` (whether it was that set's)."""
+        sets = list(self.fusion_sets)
+        exact = [x for x in sets if x[0] == stamp]
+        before = [x for x in sets if isinstance(x[0], int) and x[0] < stamp]
+        pick = exact[-1] if exact else (before[-1] if before else None)
+        if pick is None:
+            return {}
+        out: dict[str, Any] = {"missing_cameras": pick[1], "cameras_known": bool(exact)}
+        if pick[2]:
+            out["spoofed_cameras"] = pick[2]
+        return out
+
     def on_cloud(self, data: bytes) -> None:
         """A fused cloud's CDR bytes (a raw subscription): checked (decodes, frame, finite points, stamp after
         the previous) and handed to the tracking worker; a restart of the input (stamps going back) resets
@@ -550,6 +585,7 @@ class TrackerNode(FivesixNode):
             "envelope_fallback": bool(env.fallback), "envelope_horizon_s": round(float(env.horizon_s), 4),
             "rate_hz": round(self.rate.rate(), 2), "skipped_busy": self.worker.replaced,
             **unsure_status(r),
+            **self._cameras_status(stamp),
             **self._failsafe_status(now_ns),
         }
         self.pub_status.publish(msgs.json_string(self.last))
