@@ -23,7 +23,8 @@ forwarded to every child; children still running after ``stop_timeout`` get SIGK
 Fast DDS shared-memory files are then removed). The launcher exits 0 when every child's last
 run ended with 0, else 1. A child that exits on its own is named in a ``[launch]`` line that
 says what happens (:mod:`~fivesix_tracking.supervision`): a segmenter, fusion or the tracker is
-restarted after a backoff (1, 2, 4, 8 s), at most 5 times in 60 s; a segmenter out of restarts
+restarted after a backoff (1, 2, 4, 8 s), at most 5 times in 60 s (never after a start-up error,
+exit code 2: the graph stops); a segmenter out of restarts
 is left down and the graph goes on without that camera, fusion or the tracker out of restarts
 stops the graph (exit 1); a source that finished (exit 0, e.g. the player at the end of its bag)
 ends the run normally, a source that failed ends it with 1.

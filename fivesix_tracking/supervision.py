@@ -18,6 +18,8 @@ invalid ``/fivesix/status`` means "keep away everywhere", README "The fail-safe 
   valid) and never republishes an envelope it did not compute. Restarting them cannot make the
   outputs less safe, only available again. Out of restarts (a crash loop: a bug, not a glitch)
   the graph is stopped with exit code 1: nothing it could publish would be trusted.
+* a node that exits with code 2 (a bad parameter at start-up, named in its error line) is not
+  restarted, whatever it is: a restart would fail the same way; the graph stops (exit 1).
 * a **source** (the synthetic workcell, the bag player) is not restarted: a player at the end of
   its bag (exit 0) ends the run normally; any other exit of a source stops the graph (exit 1).
 """
@@ -47,6 +49,9 @@ class RestartPolicy:
         """The backoff before the restart that follows ``k`` restarts within the window (s)."""
         return min(self.first_delay_s * 2.0 ** k, self.max_delay_s)
 
+
+#: a node's exit code for a bad parameter at start-up (nodes/runtime.py): never restarted
+STARTUP_ERROR = 2
 
 #: the launchers' policy (``launch/workcell.launch.py`` has launch_ros's fixed ``respawn_delay``:
 #: :data:`ROS2_LAUNCH_DELAY_S`, and ``respawn_max_retries`` = ``max_restarts`` over the whole run)
@@ -114,6 +119,8 @@ class Supervisor:
             if code == 0:
                 return Decision("stop", f"{name} finished; stopping the graph", failed=False)
             return Decision("stop", f"{what}; a source is not restarted: stopping the graph")
+        if code == STARTUP_ERROR:
+            return Decision("stop", f"{what} (a start-up error, which a restart would repeat): stopping the graph")
         p = self.policy
         recent = [t for t in self.history.get(name, []) if now_s - t < p.window_s]
         self.history[name] = recent

@@ -41,8 +41,8 @@ from launch_ros.actions import Node
 
 from fivesix_tracking.hosts import ROLES, HostsError, parse_peers
 from fivesix_tracking.launcher import PACKAGE, SOURCES, LaunchError, clean_stale_shm, graph_plan
-from fivesix_tracking.supervision import (DEGRADE, MEANWHILE, POLICY, ROS2_LAUNCH_DELAY_S, SOURCE, exit_text,
-                                          node_role)
+from fivesix_tracking.supervision import (DEGRADE, MEANWHILE, POLICY, ROS2_LAUNCH_DELAY_S, SOURCE, STARTUP_ERROR,
+                                          exit_text, node_role)
 
 
 def _on_exit(name: str, spec_name: str, exits: list, event, context):
@@ -60,6 +60,9 @@ def _on_exit(name: str, spec_name: str, exits: list, event, context):
     if role == SOURCE:
         why = f"{name} finished" if code == 0 else f"{what}; a source is not restarted"
         return [LogInfo(msg=f"{why}; stopping the graph"), EmitEvent(event=Shutdown(reason=why))]
+    if code == STARTUP_ERROR:  # a restart would fail the same way
+        why = f"{what} (a start-up error, which a restart would repeat)"
+        return [LogInfo(msg=f"{why}: stopping the graph"), EmitEvent(event=Shutdown(reason=why))]
     exits.append(code)
     if len(exits) <= POLICY.max_restarts:
         return [LogInfo(msg=f"{what}; restarting it in {ROS2_LAUNCH_DELAY_S:g} s (restart {len(exits)} of at most "

@@ -65,6 +65,15 @@ def test_fusion_and_the_tracker_restart_and_stop_the_graph_in_a_crash_loop(spec)
     assert d.action == "stop" and d.failed and "stopping the graph" in d.text
 
 
+def test_a_start_up_error_is_not_restarted():
+    from fivesix_tracking.nodes.runtime import EXIT_START_ERROR
+    from fivesix_tracking.supervision import STARTUP_ERROR
+
+    assert STARTUP_ERROR == EXIT_START_ERROR
+    d = Supervisor().on_exit(VICTIM, "segmenter", 2, 0.0)
+    assert d.action == "stop" and d.failed and "a start-up error, which a restart would repeat" in d.text
+
+
 def test_a_source_is_not_restarted():
     s = Supervisor()
     d = s.on_exit("player", "player", 0, 0.0)
