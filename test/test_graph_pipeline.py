@@ -57,7 +57,10 @@ PARAMS_FILE = REPO / "config" / "workcell.yaml"
 NODES = "fivesix_tracking.nodes."
 CAMERAS = [f"kinect2_{k}" for k in (1, 2, 3, 4)]
 DEADLINE = 45.0
-BONE = 0.27  # the seed profile's bone lengths (config/workcell.yaml)
+# The shipped params file runs the default profile; the tests of the tracker's exact geometry (fixed
+# torso, 27 cm bones, no sigma, the fallback prediction) ask for the seed, which has it (DESIGN "Profiles").
+SEED = ["-p", "tracker:profile:=seed"]
+BONE = 0.27  # the seed profile's bone lengths
 RADIUS = 0.05  # the seed's cylinder radius
 # the envelope (config/workcell.yaml, tracker/envelope.py's EnvelopeConfig): margin, hand, hand speed,
 # horizon, and the bone lengths a reach sphere assumes
@@ -121,7 +124,7 @@ def test_startup_errors_name_the_key(tmp_path):
 
     doc = params_doc()
     del doc["tracker"]["ros__parameters"]["body"]
-    cases["no_body"] = ("tracker_node", write_params(tmp_path / "nobody.yaml", doc), [],
+    cases["no_body"] = ("tracker_node", write_params(tmp_path / "nobody.yaml", doc), SEED,  # the default needs none
                         "[tracker] error: parameter 'body_config' is not set: the tracker needs the subject's body")
 
     cases["bad_value"] = ("tracker_node", PARAMS_FILE, ["-p", "tracker:particles:=0"],
@@ -191,7 +194,8 @@ def test_tracker_node_marks_missing_joints(tmp_path):
         pred = probe.subscribe("/fivesix/arm_cylinders_predicted", MarkerArray)
         status = probe.subscribe("/fivesix/status", String)
         pub = probe.node.create_publisher(PointCloud2, "/fivesix/person/points", 10)
-        node = NodeProcess.module(NODES + "tracker_node", ["--params-file", str(PARAMS_FILE)], tmp_path, "tracker")
+        node = NodeProcess.module(NODES + "tracker_node", ["--params-file", str(PARAMS_FILE), *SEED], tmp_path,
+                                  "tracker")
         try:
             probe.spin_until(lambda: pub.get_subscription_count() > 0 and all(
                 s.get_publisher_count() > 0 for s in probe.subs.values()), DEADLINE, "the tracker to match",
@@ -445,7 +449,7 @@ def test_segmenter_nodes_are_the_core_call(tmp_path):
 
 # ------------------------------------------------------------------------------ the whole graph
 class Graph:
-    """The seven node processes and a probe hearing all outputs."""
+    """The seven node processes and a probe hearing all outputs (the tracker on the seed profile)."""
 
     def __init__(self, workdir: Path) -> None:
         self.workdir = workdir
@@ -467,7 +471,7 @@ class Graph:
         for c in CAMERAS:
             self.start_segmenter(c)
         self.start("fusion", "fusion_node", [])
-        self.start("tracker", "tracker_node", [])
+        self.start("tracker", "tracker_node", SEED)  # test_joints_and_cylinders checks the seed's geometry
         self.start("synthetic_workcell", "synthetic_workcell_node",
                    ["-p", "fps:=5.0", "-p", "frames:=15", "-p", "loop:=true", "-p", "wait_for_subscribers:=1"])
 
@@ -579,12 +583,15 @@ def test_joints_and_cylinders(graph):
     for k, pa in enumerate(joints):
         stamp = msgs.header_ns(pa)
         j = msgs.pose_array_to_joints(pa)  # nine poses, DESIGN order
-        if stamp not in status or stamp not in cyl:  # the status goes out last: not here yet
+        if stamp not in status:  # the status goes out last: not here yet
             assert k >= len(joints) - 2
             continue
         s = status[stamp]
-        if s.get("event") == "input_lost":  # no cloud for input_timeout (e.g. while starting)
+        if s.get("event") == "input_lost":  # no cloud for input_timeout (e.g. while starting): no markers of its own
             assert np.isnan(j).all() and stamp > max(st for st in fused if st < stamp)
+            continue
+        if stamp not in cyl:  # not here yet
+            assert k >= len(joints) - 2
             continue
         assert stamp in fused and pa.header.frame_id == "workcell"  # the input's stamp, never now()
         assert s["missing_joints"] == [n for n, row in zip(JOINT_NAMES, j) if np.isnan(row).any()]
