@@ -173,8 +173,9 @@ def test_the_player_and_segmenters_replay_a_compressed_bag(graph, offline):
             want = offline[cam][stamp]
             assert len(want) > 500 and pts.shape == want.shape, (cam, stamp, pts.shape, want.shape)
             np.testing.assert_allclose(pts, want, rtol=0, atol=1e-6, err_msg=f"{cam} frame {stamp}")
-        # at most the bag's first depth image, which comes before the camera's first camera_info
-        assert g.count(cam, "dropped_bad_messages") <= 1, v
+        # at most the bag's first depth and colour images, which can come before the camera's
+        # first camera_info (colour leads depth by up to 60 ms on some cameras)
+        assert g.count(cam, "dropped_bad_messages") <= 2, (v, g.procs[f"segmenter_{cam}"].stderr[-3000:])
 
 
 def logged(proc: NodeProcess, text: str) -> bool:
