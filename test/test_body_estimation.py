@@ -53,12 +53,13 @@ def _sphere(rng, c, r, density):
     return _ellipsoid(rng, c, (r, r, r), density)
 
 
-def body_joints(H=1.75, sw=None, ua=None, fa=None, pose="start", yaw=0.0, pos=(0.0, 0.0), lean=0.0):
-    """The nine joints of the module's rigid upper-body model (pivot at the hips), arms posed."""
+def body_joints(H=1.75, sw=None, ua=None, fa=None, pose="start", yaw=0.0, pos=(0.0, 0.0), lean=0.0, roll=0.0):
+    """The nine joints of the module's rigid upper-body model (pivot at the hips), arms posed;
+    ``roll``: the trunk bent sideways (positive: to the right, the left shoulder up)."""
     sw = SHOULDER_WIDTH_FRACTION * H if sw is None else sw
     ua = UPPER_ARM_FRACTION * H if ua is None else ua
     fa = FOREARM_FRACTION * H if fa is None else fa
-    _, l, u = _axes(yaw, lean)
+    _, l, u = _axes(yaw, lean, roll)
     hip = np.array([pos[0], pos[1], HIP_FRACTION * H])
     up = lambda frac: hip + (frac - HIP_FRACTION) * H * u  # noqa: E731
     j = np.zeros((9, 3))
@@ -87,9 +88,11 @@ def body_joints(H=1.75, sw=None, ua=None, fa=None, pose="start", yaw=0.0, pos=(0
     return j
 
 
-def body_cloud(j, H=1.75, r_arm=0.045, yaw=0.0, rng=None, density=4500.0, noise=0.003, half=(0.165, 0.12)):
+def body_cloud(j, H=1.75, r_arm=0.045, yaw=0.0, rng=None, density=4500.0, noise=0.003, half=(0.165, 0.12),
+               roll=0.0):
     """Points on a body of cylinders around joints ``j`` (9, 3): legs, an elliptic trunk, a
-    shoulder capsule, neck, an ellipsoid head (top at H), arms with spheres at the joints, hands."""
+    shoulder capsule, neck, an ellipsoid head (top at H), arms with spheres at the joints, hands.
+    ``roll``: the trunk bent sideways about the hips as ``body_joints``'s (its slices shifted)."""
     rng = np.random.default_rng(0) if rng is None else rng
     R = np.stack(_axes(yaw, 0.0))
     c = j[CHEST]
@@ -106,6 +109,7 @@ def body_cloud(j, H=1.75, r_arm=0.045, yaw=0.0, rng=None, density=4500.0, noise=
     loc = np.stack([half[1] * np.cos(phi), half[0] * np.sin(phi), np.zeros(n)], axis=1)
     trunk = c + loc @ R
     trunk[:, 2] = zz
+    trunk -= ((zz - c[2]) * math.tan(roll))[:, None] * R[1]  # bent: each slice beside the one below
     pts.append(trunk)
     # shoulders: a capsule between them, the neck, the head
     pts.append(_cylinder(rng, j[R_SHOULDER], j[L_SHOULDER], 0.07, density))
@@ -124,7 +128,7 @@ def body_cloud(j, H=1.75, r_arm=0.045, yaw=0.0, rng=None, density=4500.0, noise=
         pts.append(_cylinder(rng, j[w], j[w] + HAND_FRACTION * H * d, 0.03, density))
     P = np.concatenate(pts)
     # arms inside the trunk or the head are not seen: drop points inside the trunk's cylinder
-    d = (P[:, :2] - c[:2]) @ R[:2, :2].T
+    d = (P[:, :2] - c[:2] + ((P[:, 2] - c[2]) * math.tan(roll))[:, None] * R[1, :2]) @ R[:2, :2].T
     inside = ((d[:, 0] / (half[1] - 0.005)) ** 2 + (d[:, 1] / (half[0] - 0.005)) ** 2 < 1.0) & \
              (P[:, 2] > 0.53 * H) & (P[:, 2] < sh_z)
     P = P[~inside]
@@ -192,6 +196,41 @@ def test_yaw_branch_without_and_with_a_prior():
     s2 = be.estimate_torso(cloud, prior=prior)
     assert _yaw_err(s2.yaw, math.pi) < math.radians(5.0)
     assert np.linalg.norm(s2.chest - j[CHEST]) < 0.02
+
+
+@pytest.mark.parametrize("roll_deg", [15.0, -15.0])
+def test_a_trunk_bent_sideways_tilts_the_shoulders(roll_deg):
+    # issue 11: raising one hand, people bend 12-18 degrees away from it; the shoulders tilt with
+    # the trunk (one up, one down), which level shoulders missed by 5-9 cm
+    roll = math.radians(roll_deg)
+    H, sw = 1.75, 0.38
+    j = body_joints(H, sw, pose="down", roll=roll)
+    cloud = body_cloud(j, H, roll=roll)
+    T = be.TorsoTracker()
+    for k in range(8):  # the roll is smoothed like the lean
+        s = T.update(cloud, k * 200_000_000)
+    assert s is not None
+    assert math.degrees(abs(s.roll - roll)) < 5.0  # a little under (the head's scatter is left out)
+    for k, v in ((R_SHOULDER, s.right_shoulder), (L_SHOULDER, s.left_shoulder)):
+        assert np.linalg.norm(v - j[k]) < 0.06, k  # level shoulders: the lower one 10 cm off
+    assert np.sign(s.left_shoulder[2] - s.right_shoulder[2]) == np.sign(roll_deg)
+    # upright, no roll is measured
+    j0 = body_joints(H, sw, pose="down")
+    s0 = be.estimate_torso(body_cloud(j0, H))
+    assert abs(s0.roll) < math.radians(2.0)
+
+
+def test_a_round_section_keeps_the_yaw_still():
+    # a round chest section is mirror-symmetric about every line: the yaw must come from the
+    # shoulders, not walk off frame after frame (issue 11: a person standing still turned round)
+    H, sw = 1.60, 0.36
+    j = body_joints(H, sw, pose="down")
+    cloud = body_cloud(j, H, half=(0.135, 0.13))
+    T = be.TorsoTracker()
+    for k in range(15):
+        s = T.update(cloud, k * 200_000_000)
+        assert s is not None
+        assert math.degrees(_yaw_err(s.yaw, 0.0)) < 10.0, k
 
 
 def test_stray_points_and_arm_points():

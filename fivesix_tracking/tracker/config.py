@@ -291,6 +291,11 @@ DEFAULT_VALUES: dict[str, Any] = {
     "elbow_limits": _limits(JointLimits.from_degrees((-90.0, 90.0), (-180.0, 60.0))),
     "wrist_limits": _limits(JointLimits.from_degrees((-90.0, 90.0), (-180.0, 180.0))),
     "max_flexion_deg": 150.0,
+    # A forearm leaves out exactly its upper arm's cylinder: the two bones' points counted once
+    # (their union). A wider exclusion (1.3 radii) penalised the human range's folded forearm
+    # (elbow flexion 130-150 deg, the hand waving at the shoulder: the fold's own surface near
+    # the elbow lay in the upper arm's margin, and a half-folded arm scored more, issue 11).
+    "own_exclusion": 1.0,
 }
 
 

@@ -43,6 +43,10 @@ class EstimatorSettings:
     lean_limits: tuple[float, float] = (math.radians(-15.0), math.radians(50.0))
     chest_band: tuple[float, float] = (0.25, 0.08)  # the chest slice: this far below the shoulders
     min_aspect: float = 1.12  # a rounder chest section does not give the shoulder line
+    # ... nor its mirror symmetry (a round section is symmetric about every line: the search
+    # walked to its window's edge frame after frame, a person standing still turned round in a
+    # second, issue 11): the shoulder slice's strip gives the line then
+    round_to_strip: bool = True
     # a section at least this elongated overrules a prior whose shoulder line is more than
     # ``overrule_gap`` off its long axis (a track that turned away from the data keeps turning)
     overrule_aspect: float = 1.2
@@ -67,6 +71,17 @@ class EstimatorSettings:
     # radius, under the acromion and the deltoid)
     measure_shoulders: bool = True
     shoulder_top_pad: float = 0.05
+    # the trunk's sideways bend (issue 11: raising one hand, people bend 12-18 degrees away from
+    # it, the shoulder line tilting with the trunk): the head's centre beside the chest section's,
+    # as the lean is the head ahead of it; held within the thoracolumbar lateral flexion, 35
+    # degrees (AAOS / Norkin & White)
+    measure_roll: bool = True
+    roll_limit: float = math.radians(35.0)
+    # ... less what a yaw this far off (the shoulder line's typical error, 1 sd) makes of the
+    # head's lead (leaning, the head ahead of the section turns sideways with a wrong yaw) and
+    # the head centre's own scatter (m): a bend smaller than that is not measured
+    roll_yaw_sd: float = math.radians(8.0)
+    roll_head_sd: float = 0.015
 
 
 DEFAULT_SETTINGS = EstimatorSettings()
@@ -297,6 +312,8 @@ def estimate_torso(cloud: np.ndarray, prior: TorsoState | None = None, arm_point
     # column over the trunk (the median XY of the person's middle, which raised or spread arms
     # do not move much).
     lean0 = prior.lean if prior is not None else 0.0
+    roll0 = float(getattr(prior, "roll", 0.0)) if prior is not None and st.measure_roll else 0.0
+    tilt0 = math.cos(lean0) * math.cos(roll0)  # the upper body's axis: its vertical share
     c_trunk = None
     if prior is not None and st.trunk_anchor:
         # the trunk where the prior's chest band is: the median of its points near the prior's
@@ -312,7 +329,7 @@ def estimate_torso(cloud: np.ndarray, prior: TorsoState | None = None, arm_point
         z_cap = math.inf
         if st.head_cap is not None and np.isfinite(prior.height):
             Hp = float(prior.height)
-            z_cap = HIP_FRACTION * Hp + (1.0 - HIP_FRACTION) * Hp * math.cos(lean0) + st.head_cap
+            z_cap = HIP_FRACTION * Hp + (1.0 - HIP_FRACTION) * Hp * tilt0 + st.head_cap
         hc = prior.head[:2] if c_trunk is None else c_trunk + (prior.head[:2] - prior.chest[:2])
         top, hxy, n_head, z_lo, z_hi = _head_column(P, float(hc[0]), float(hc[1]), True,
                                                     st.head_column_radius ** 2, st.head_radius ** 2, z_cap,
@@ -329,19 +346,19 @@ def estimate_torso(cloud: np.ndarray, prior: TorsoState | None = None, arm_point
         top, hxy, n_head, z_lo, z_hi = _head_column(P, 0.0, 0.0, False, 0.0, st.head_radius ** 2, math.inf,
                                                     st.head_depth)
     frozen = prior is not None and prior.dims_frozen and np.isfinite(prior.height)
-    H = float(prior.height) if frozen else top / (HIP_FRACTION + (1.0 - HIP_FRACTION) * math.cos(lean0))
+    H = float(prior.height) if frozen else top / (HIP_FRACTION + (1.0 - HIP_FRACTION) * tilt0)
     if not (MIN_HEIGHT <= H <= MAX_HEIGHT) or z_hi - z_lo < 0.6:
         return None
     hip_z = HIP_FRACTION * H
     # a frozen height: what the head top is off the model is a crouch or the gait's bob
-    dz = top - (hip_z + (1.0 - HIP_FRACTION) * H * math.cos(lean0)) if frozen else 0.0
+    dz = top - (hip_z + (1.0 - HIP_FRACTION) * H * tilt0) if frozen else 0.0
     dz = float(np.clip(dz, -0.08, 0.08))
     sh_up = (NECK_FRACTION - HIP_FRACTION) * H - SHOULDER_BELOW_NECK  # shoulders above the hip pivot
     drop0 = float(prior.shoulder_drop) if prior is not None and st.measure_shoulders else math.nan
     if math.isfinite(drop0):
         sh_up = (1.0 - HIP_FRACTION) * H - drop0  # the measured shoulders (below the head top)
     head_up = (HEAD_FRACTION - HIP_FRACTION) * H
-    sh_z = hip_z + sh_up * math.cos(lean0) + dz
+    sh_z = hip_z + sh_up * tilt0 + dz
     diag.update(top=top, head_xy=hxy.copy(), n_head=n_head)
 
     # --- the chest's cross-section: centre and shoulder line -------------------------------------
@@ -350,7 +367,8 @@ def estimate_torso(cloud: np.ndarray, prior: TorsoState | None = None, arm_point
     # the guess of the section's centre: below the head (the head leads it by the lean); the
     # head is found even when the prior lags (a walk), the section only near its centre
     f_p = _axes(prior.yaw, 0.0)[0][:2] if prior is not None else np.zeros(2)
-    c0 = hxy - (head_up - (b_mid - hip_z)) * math.tan(lean0) * f_p
+    l_p = np.array([-f_p[1], f_p[0]])
+    c0 = hxy - (head_up - (b_mid - hip_z)) * (math.tan(lean0) * f_p - math.tan(roll0) * l_p)
     # the arms are outside the torso: its innermost surface needs no arm mask (a mask from the
     # last frame, dilated, would take bites out of the chest where the arms were)
     sl = _slice(P, arm, b_lo, b_hi, float(c0[0]), float(c0[1]), st.max_slice_radius ** 2, True)
@@ -373,7 +391,7 @@ def estimate_torso(cloud: np.ndarray, prior: TorsoState | None = None, arm_point
         else:
             yaw0, span = 0.5 * math.pi, 0.5 * math.pi
         diag["prior_overruled"] = overruled
-        if len(ell.inner) >= 20:
+        if len(ell.inner) >= 20 and (ell.aspect >= st.min_aspect or not st.round_to_strip):
             yaw_line, shift, share = sagittal_yaw(ell.inner, yaw0, span)
             if _depth_exceeds_width(ell.inner, yaw_line, 1.0 if prior is None or overruled else 1.25):
                 # a section is mirror-symmetric about both its axes: the sagittal one is the short one
@@ -425,18 +443,29 @@ def estimate_torso(cloud: np.ndarray, prior: TorsoState | None = None, arm_point
         lean = float(np.clip(lean, *st.lean_limits))
     else:
         lean = lean0  # the centre came from the head: no lean to measure
+    # --- roll: the head centre beside the chest's section (as the lean, across) ------------------
+    l0 = np.array([-f0[1], f0[0]])
+    roll = roll0
+    if ell is not None and st.measure_roll:
+        lat = float((hxy - centre) @ l0)
+        lead = abs(float((hxy - centre) @ f0))
+        lat = math.copysign(max(abs(lat) - lead * math.tan(st.roll_yaw_sd) - st.roll_head_sd, 0.0), lat)
+        roll = -math.atan2(lat * math.cos(lean), max(head_up - (b_mid - hip_z), 0.2))
+        roll = float(np.clip(roll, -st.roll_limit, st.roll_limit))
+    tilt = math.cos(lean) * math.cos(roll)
     if n_head < 10:
         conf *= 0.5
     # the chest: on the torso's axis through the section's centre
-    chest_z = hip_z + (CHEST_FRACTION - HIP_FRACTION) * H * math.cos(lean) + dz
-    cxy = centre + (chest_z - b_mid) * math.tan(lean) * f0
+    chest_z = hip_z + (CHEST_FRACTION - HIP_FRACTION) * H * tilt + dz
+    cxy = centre + (chest_z - b_mid) * (math.tan(lean) * f0 - math.tan(roll) * l0)
     chest = np.array([cxy[0], cxy[1], chest_z])
 
     # --- shoulder width: the shoulder slice's ends along the shoulder line, less the flesh -------
     if frozen and np.isfinite(prior.shoulder_width):
         sw = float(prior.shoulder_width)
     else:
-        c_sh = cxy + ((NECK_FRACTION - CHEST_FRACTION) * H - SHOULDER_BELOW_NECK) * math.sin(lean) * f0
+        c_sh = cxy + ((NECK_FRACTION - CHEST_FRACTION) * H - SHOULDER_BELOW_NECK) * (math.sin(lean) * f0
+                                                                                     - math.sin(roll) * l0)
         r_arm = prior.arm_radius if prior is not None and np.isfinite(prior.arm_radius) else ARM_RADIUS_PRIOR
         pad = st.shoulder_pad * r_arm  # the deltoid: a little thicker than the arm
         end = _shoulder_end(xy[band] - c_sh, xy[band_all] - c_sh, yaw, H, pad, st)
@@ -457,12 +486,12 @@ def estimate_torso(cloud: np.ndarray, prior: TorsoState | None = None, arm_point
     # --- shoulder height: the shoulders' top surface less the flesh above the joint --------------
     drop = drop0
     if st.measure_shoulders and not (frozen and math.isfinite(drop0)):
-        c_sh = cxy + (sh_up - (CHEST_FRACTION - HIP_FRACTION) * H) * math.sin(lean) * f0
-        top_now = hip_z + (1.0 - HIP_FRACTION) * H * math.cos(lean) + dz
-        sh_top = _shoulder_top(P, c_sh, yaw, hip_z + sh_up * math.cos(lean) + dz, top_now, 0.5 * sw, st)
+        c_sh = cxy + (sh_up - (CHEST_FRACTION - HIP_FRACTION) * H) * (math.sin(lean) * f0 - math.sin(roll) * l0)
+        top_now = hip_z + (1.0 - HIP_FRACTION) * H * tilt + dz
+        sh_top = _shoulder_top(P, c_sh, yaw, hip_z + sh_up * tilt + dz, top_now, 0.5 * sw, st, roll)
         diag["shoulder_top"] = sh_top
         if sh_top is not None:
-            d = (top_now - (sh_top - st.shoulder_top_pad)) / max(math.cos(lean), 0.5)
+            d = (top_now - (sh_top - st.shoulder_top_pad)) / max(tilt, 0.5)
             # a person's shoulder joints lie 0.12-0.24 H below the head top (Winter: acromion 0.818 H)
             if 0.12 * H <= d <= 0.24 * H:
                 drop = d
@@ -471,18 +500,21 @@ def estimate_torso(cloud: np.ndarray, prior: TorsoState | None = None, arm_point
     if prior is not None:
         for key in ("upper_arm", "forearm", "arm_radius", "bones_frozen"):
             kw[key] = getattr(prior, key)
+    diag["roll"] = roll
     return TorsoState.from_pose(chest, yaw, lean, H, sw, confidence=float(np.clip(conf, 0.0, 1.0)),
-                                half_width=float(hw), half_depth=float(hd), dims_frozen=frozen, **kw)
+                                half_width=float(hw), half_depth=float(hd), dims_frozen=frozen, roll=roll, **kw)
 
 
 def _shoulder_top(P: np.ndarray, c_sh: np.ndarray, yaw: float, sh_z: float, top: float, half_sw: float,
-                  st: EstimatorSettings) -> float | None:
+                  st: EstimatorSettings, roll: float = 0.0) -> float | None:
     """The height (m) of the shoulders' top surface: per side, the 97th percentile height of the
     points over the shoulder (within 9 cm of the shoulder line, 6 cm inside to 3 cm outside the
     shoulder joint ``half_sw`` from the centre ``c_sh`` (2,)), between 15 cm below ``sh_z`` and
     10 cm below the head ``top``. A side with points at the head's height is an arm raised there:
     left out. Both sides' mean, or the lower one where they differ by more than 4 cm (an arm
-    lifted from the shoulder only raises it). None without 15 points on either side."""
+    lifted from the shoulder only raises it). ``roll``: the trunk's sideways bend: each side's
+    top is taken back to the middle's level (half_sw sin(roll) up on the left). None without 15
+    points on either side."""
     c, s = math.cos(yaw), math.sin(yaw)
     d = P[:, :2] - c_sh
     fw = d[:, 0] * c + d[:, 1] * s
@@ -493,12 +525,13 @@ def _shoulder_top(P: np.ndarray, c_sh: np.ndarray, yaw: float, sh_z: float, top:
     tops = []
     for sign in (1.0, -1.0):
         col = near & (sign * lt > lo) & (sign * lt < hi)
+        up = sign * half_sw * math.sin(roll)  # this side's shoulder above the middle's
         if np.count_nonzero(col & (z > top - 0.10) & (z < top + 0.4)) >= 5:
             continue  # an arm raised along the head
-        zc = z[col & (z > sh_z - 0.15) & (z < top - 0.10)]
+        zc = z[col & (z > sh_z + up - 0.15) & (z < top + up - 0.10)]
         if len(zc) < 15:
             continue
-        tops.append(_quantile(zc, 0.97))
+        tops.append(_quantile(zc, 0.97) - up)
     if not tops:
         return None
     if len(tops) == 2 and abs(tops[0] - tops[1]) > 0.04:

@@ -3,7 +3,10 @@
 Frames and conventions: the workcell frame (DESIGN: +Z up, the clinician faces +X, towards the
 table). ``yaw`` is the facing direction in the XY plane, 0 = +X, counter-clockwise positive;
 ``lean`` tilts the upper body forward about the hips (positive = forward), as the synthetic
-motions' pitch does. The rotation rows are (forward, left, up) of the upper body.
+motions' pitch does; ``roll`` then bends it sideways about its (leaned) forward axis (positive:
+towards the right, the left shoulder up; issue 11: people raising one hand bend the trunk
+12-18 degrees away from it, the shoulders tilting with it; thoracolumbar lateral flexion reaches
+35 degrees, AAOS / Norkin & White). The rotation rows are (forward, left, up) of the upper body.
 
 Anthropometry (fractions of the standing height H). Segment data of Winter, *Biomechanics and
 Motor Control of Human Movement* (4th ed., 2009, Fig. 4.1, after Drillis & Contini 1966):
@@ -90,6 +93,7 @@ class TorsoState:
     shoulder_drop: float = float("nan")  # the shoulder joints below the head top (m, along the axis); nan: the ratios
     residual: float = 0.0  # this frame's chest estimate off the filter's prediction (m, horizontal)
     yaw_residual: float = 0.0  # ... and its yaw (rad)
+    roll: float = 0.0  # the sideways bend (rad, positive: towards the right), after the lean
 
     # -- construction ------------------------------------------------------------------------
     @staticmethod
@@ -99,7 +103,7 @@ class TorsoState:
         (yaw, lean) and the dimensions, by the ratios of the module docstring (the upper body
         turns and leans as one piece). ``kw``: the other fields."""
         c = np.asarray(chest, dtype=float).copy()
-        _, l, u = _axes(yaw, lean)
+        _, l, u = _axes(yaw, lean, float(kw.get("roll", 0.0)))
         H = float(height)
         dn = (NECK_FRACTION - CHEST_FRACTION) * H
         drop = float(kw.get("shoulder_drop", math.nan))
@@ -116,7 +120,7 @@ class TorsoState:
         """The same body at another pose (the joints rebuilt by :meth:`from_pose`)."""
         fields_ = {k: getattr(self, k) for k in ("upper_arm", "forearm", "arm_radius", "confidence", "half_width",
                                                  "half_depth", "dims_frozen", "bones_frozen", "velocity",
-                                                 "stamp_ns", "shoulder_drop")}
+                                                 "stamp_ns", "shoulder_drop", "roll")}
         fields_.update(kw)
         h = fields_.pop("height", self.height)
         sw = fields_.pop("shoulder_width", self.shoulder_width)
@@ -126,8 +130,9 @@ class TorsoState:
     # -- views -------------------------------------------------------------------------------
     def rotation(self) -> np.ndarray:
         """3x3, rows forward, left, up of the upper body in the workcell frame (the lean tilts
-        forward and up; left stays horizontal). With ``lean`` 0 it is :func:`.shapes.body_axes`."""
-        return np.stack(_axes(self.yaw, self.lean))
+        forward and up; the roll tilts left and up about forward). With ``lean`` and ``roll`` 0
+        it is :func:`.shapes.body_axes`."""
+        return np.stack(_axes(self.yaw, self.lean, self.roll))
 
     def heading(self) -> np.ndarray:
         """3x3, rows forward, left, up with the lean left out (up = +Z)."""
@@ -152,13 +157,16 @@ class TorsoState:
                           subject="estimated", error_m=None)
 
 
-def _axes(yaw: float, lean: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _axes(yaw: float, lean: float, roll: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     cy, sy = math.cos(yaw), math.sin(yaw)
     cl, sl = math.cos(lean), math.sin(lean)
     f0 = np.array([cy, sy, 0.0])
     left = np.array([-sy, cy, 0.0])
     up = cl * UP + sl * f0
     fwd = cl * f0 - sl * UP
+    if roll != 0.0:
+        cr, sr = math.cos(roll), math.sin(roll)
+        left, up = cr * left + sr * up, cr * up - sr * left
     return fwd, left, up
 
 

@@ -24,8 +24,8 @@ class TorsoTracker:
     state of a constant-velocity Kalman filter with ``accel`` m/s^2 (``yaw_accel`` rad/s^2) of
     manoeuvre and ``position_noise`` m (``yaw_noise`` rad) of measurement noise, divided by the
     frame's confidence, so 5 Hz and 30 Hz behave alike), the lean and the height smoothed with
-    time constants ``tau_lean``, ``tau_height``; the height, shoulder width and torso size
-    from running medians until they are stable for ``freeze_s``, then frozen; the bones and
+    time constants ``tau_lean`` (the sideways bend, ``roll``, too), ``tau_height``; the height,
+    shoulder width and torso size from running medians until they are stable for ``freeze_s``, then frozen; the bones and
     radius from a :class:`BoneLengthEstimator` fed with the frames (from ``bones_after_s`` on,
     when the speed is known) until it freezes. A yaw more than ``max_yaw_jump`` from the
     prediction is taken for an outlier (for up to 2 frames); a chest more than ``max_jump`` from
@@ -71,6 +71,7 @@ class TorsoTracker:
         self._yaw = 0.0
         self._w = 0.0
         self._lean = 0.0
+        self._roll = 0.0
         self._yaw_outliers = 0
         self._residual = (0.0, 0.0)
         self._trail: deque = deque()  # (stamp, filtered chest xy) of the last walk_window_s
@@ -184,6 +185,7 @@ class TorsoTracker:
         if first or self._last_ns is None:
             self._xy, self._v = est.chest[:2].copy(), np.zeros(2)
             self._z, self._yaw, self._w, self._lean = float(est.chest[2]), est.yaw, 0.0, est.lean
+            self._roll = est.roll
             return
         dt = float(np.clip((stamp_ns - self._last_ns) * 1e-9, 1e-3, 1.0))
         conf = float(np.clip(est.confidence, 0.2, 1.0)) * weight
@@ -210,6 +212,7 @@ class TorsoTracker:
         self._yaw = wrap_angle(pred_y + a * ry)
         self._w = float(np.clip(self._w + (b / dt) * ry, -3.0, 3.0))
         self._lean += self._gains(dt, self.tau_lean) * conf * (est.lean - self._lean)
+        self._roll += self._gains(dt, self.tau_lean) * conf * (est.roll - self._roll)
         self._z += self._gains(dt, self.tau_height) * (float(est.chest[2]) - self._z)
 
     def _collect_dims(self, est: TorsoState, stamp_ns: int, shoulder_end: float | None,
@@ -274,6 +277,6 @@ class TorsoTracker:
                        shoulder_drop=d["shoulder_drop"])
 
     def _compose(self, est: TorsoState, stamp_ns: int) -> TorsoState:
-        s = est.moved(chest=np.array([self._xy[0], self._xy[1], self._z]), yaw=self._yaw, lean=self._lean,
+        s = est.moved(chest=np.array([self._xy[0], self._xy[1], self._z]), yaw=self._yaw, lean=self._lean, roll=self._roll,
                       velocity=np.array([self._v[0], self._v[1], 0.0]), stamp_ns=stamp_ns)
         return self._with_dims(s)
