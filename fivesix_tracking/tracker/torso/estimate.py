@@ -447,7 +447,12 @@ def estimate_torso(cloud: np.ndarray, prior: TorsoState | None = None, arm_point
     l0 = np.array([-f0[1], f0[0]])
     roll = roll0
     if ell is not None and st.measure_roll:
-        lat = float((hxy - centre) @ l0)
+        # the head's centre across without the tracked arms' points (an arm raised beside the
+        # head, a hand at it, are not the head: they moved the centre a bend's worth)
+        zs, dh = P[:, 2], P[:, :2] - hxy
+        hm = (zs > top - st.head_depth) & (zs < top - 0.02) & (np.einsum("ij,ij->i", dh, dh) < st.head_radius ** 2) & ~arm
+        h_lat = float(np.mean(P[hm, :2] @ l0)) if np.count_nonzero(hm) >= 10 else float(hxy @ l0)
+        lat = h_lat - float(centre @ l0)
         lead = abs(float((hxy - centre) @ f0))
         lat = math.copysign(max(abs(lat) - lead * math.tan(st.roll_yaw_sd) - st.roll_head_sd, 0.0), lat)
         roll = -math.atan2(lat * math.cos(lean), max(head_up - (b_mid - hip_z), 0.2))
