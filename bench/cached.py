@@ -9,13 +9,18 @@ from fivesix_tracking.synth.dataset import dataset
 
 
 def cached_dataset(subjects=None, actions=None, cache_dir: str = ".cache/fused", frames: int | None = None,
-                   singles: bool = True) -> list[SequenceData]:
+                   singles: bool = True, body: str | None = None, realism: str | None = None) -> list[SequenceData]:
     """SequenceData of every sequence (with each camera's own clouds when ``singles``), from the
-    cache where it holds them, else detected (rendered in memory) and cached."""
+    cache where it holds them, else detected (rendered in memory) and cached. ``body`` /
+    ``realism``: the person and the sensor effects (None: the defaults, the skinned mesh and
+    ``thesis``; synth.workcell.DEFAULT_BODY, synth.realism.DEFAULT_REALISM)."""
     seqs = dataset(subjects=subjects, actions=actions)
     for seq in seqs:
         if frames:
             seq.n_frames = min(seq.n_frames, frames)
+        if body:
+            seq.body = body
+        seq.realism = realism
     return [v[0] for v in cached_variants(seqs, [None], cache_dir, singles)]
 
 

@@ -2,6 +2,11 @@
 (issue 6's table). Prints JSON (and Markdown tables with --markdown).
 
     .venv/bin/python bench/default_vs_seed.py [--subjects 1-5] [--actions 1-6] [--latency S] [--markdown]
+                                              [--body mesh|capsules] [--realism thesis|clean] [--frames N]
+
+``--body`` / ``--realism``: the data (default: the defaults, the skinned mesh and ``thesis``;
+``--body capsules --realism clean`` is the renderer before issue 12). ``--frames``: at most N
+frames of each sequence.
 
 Reads the fused clouds cached by bench/table_4_2.py (.cache/fused; detects what is missing). The
 seed starts at each sequence's hand-measured start frame with its body config; the default gets
@@ -16,6 +21,8 @@ from cached import cached_dataset
 from fivesix_tracking.cli import _parse_ids
 from fivesix_tracking.evaluation import score, track_sequence
 from fivesix_tracking.synth.dataset import ACTIONS
+from fivesix_tracking.synth.realism import DEFAULT_REALISM, LEVELS
+from fivesix_tracking.synth.workcell import BODIES, DEFAULT_BODY
 from fivesix_tracking.synth.subjects import SUBJECTS
 
 KEYS = ("frames", "accuracy_10cm", "mean_error_mm", "miss_rate", "false_rate", "containment",
@@ -29,9 +36,14 @@ def main() -> None:
     ap.add_argument("--cache", default=".cache/fused")
     ap.add_argument("--latency", type=float, default=0.0)
     ap.add_argument("--markdown", action="store_true")
+    ap.add_argument("--body", choices=BODIES, help=f"the person (default {DEFAULT_BODY})")
+    ap.add_argument("--realism", choices=sorted(LEVELS), help=f"sensor effects (default {DEFAULT_REALISM})")
+    ap.add_argument("--frames", type=int, help="at most this many frames of each sequence")
     a = ap.parse_args()
-    datas = cached_dataset(a.subjects, a.actions, a.cache)
-    out = {"benchmark": "default_vs_seed", "sequences": len(datas), "latency_s": a.latency, "profiles": {}}
+    datas = cached_dataset(a.subjects, a.actions, a.cache, frames=a.frames, body=a.body, realism=a.realism)
+    out = {"benchmark": "default_vs_seed", "sequences": len(datas), "latency_s": a.latency,
+           "body": a.body or DEFAULT_BODY, "realism": a.realism or DEFAULT_REALISM,
+           "subjects": a.subjects, "actions": a.actions, "frames_max": a.frames, "profiles": {}}
     for profile in ("seed", "default"):
         r = score(datas, [track_sequence(d, profile) for d in datas], envelope={"latency_s": a.latency})
         out["profiles"][profile] = {**{k: r.get(k) for k in KEYS},

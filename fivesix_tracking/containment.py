@@ -162,7 +162,11 @@ class ArmSurfaceCollector:
     def add(self, frame: Any) -> None:
         """The true arm surface of ``frame`` (a :class:`WorkcellFrame`), as the cameras captured it; call with
         every frame, in order."""
-        dts = camera_capture_offsets(self.wc, frame.index, frame.t)
+        caps = [getattr(c, "capture_t", None) for c in frame.cameras]
+        if all(c is not None for c in caps):  # the renderer's true capture times (any timing model)
+            dts = np.asarray(caps, dtype=float) - float(frame.t)
+        else:  # frames without them: the clean timing model's grid
+            dts = camera_capture_offsets(self.wc, frame.index, frame.t)
         rng = np.random.default_rng([self.seed, frame.index])
         self.frames.append(frame_arm_surface(frame, self.wc.rig, dts, self.max_points, rng))
 

@@ -280,7 +280,7 @@ class FusedCache:
         h = hashlib.sha1()
         for p in sorted([*here.glob("synth/*.py"), *here.glob("detection/*.py"), here / "fusion.py",
                          here / "pipeline.py", here / "set_assembler.py", here / "set_fusion.py", here / "sync.py",
-                         here / "data" / "body_mesh.npz"]):
+                         here / "containment.py", here / "frames.py", here / "data" / "body_mesh.npz"]):
             h.update(p.read_bytes())
         return h.hexdigest()[:12]
 

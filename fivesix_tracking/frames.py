@@ -35,6 +35,9 @@ class CameraFrame:
     points_time: StreamTime | None
     # the noise-free depth of the first surface hit (mm, 0 = nothing; ground truth for scoring)
     true_depth: np.ndarray | None = None
+    # the true time (s from the sequence start) the depth image shows (ground truth; hidden in
+    # the stamps when the host stamps on arrival, synth.realism); None: not known
+    capture_t: float | None = None
 
     @property
     def frame_id(self) -> str:

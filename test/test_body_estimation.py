@@ -384,8 +384,14 @@ def test_rendered_sequence(ua):
     s1 = SUBJECTS[1]
     subj = make_subject(int(1000 * ua), s1.height, upper_arm=ua, forearm=s1.forearm, shoulder_width=s1.shoulder_width,
                         girth=s1.girth, station=s1.station)
+    # capsules and clean, not the default: issue 6's contract ("within 2 cm") on the data it was
+    # written and tuned for. On the default (the skinned mesh, thesis) the estimator is far off
+    # (measured 2026-12-24: 0.24 -> 0.352 m, 0.36 -> 0.302 m; mesh and clean alone: 0.36 ->
+    # 0.385 m): the tracker work that data calls for belongs to the generalisation issue (11),
+    # not to the renderer (issue 12); bench/realism_bench.py reports the tracking cost
     seq = Sequence(subj, action_motion(subj, 1, fps=5.0, n_frames=8, seed=11), 8, fps=5.0, seed=11,
-                   name=f"ua{round(100 * ua)}_a1", meta={"subject": None, "action": 1, "fps": 5.0})
+                   name=f"ua{round(100 * ua)}_a1", meta={"subject": None, "action": 1, "fps": 5.0},
+                   body="capsules", realism="clean")
     data = detect_sequence(seq)
     T = be.TorsoTracker()
     n = 0
@@ -470,6 +476,11 @@ def test_one_sided_section_takes_its_long_axis():
     from fivesix_tracking.synth.dataset import sequence
 
     seq = sequence(4, 4, n_frames=21)
+    # capsules and clean: a test of the section's mirror and long-axis kernel on the one-sided
+    # view the docstring describes (its angles measured on the capsule body); on the default
+    # (mesh, thesis) the median yaw error is 12.2 degrees (measured 2026-12-24, one frame 76):
+    # tracker work for issue 11, not a renderer bug
+    seq.body, seq.realism = "capsules", "clean"
     data = detect_sequence(seq, cameras=["kinect2_2", "kinect2_3", "kinect2_4"])
     errs = []
     for stamp, cloud in list(zip(data.set_stamps, data.clouds))[12:21]:

@@ -372,15 +372,29 @@ def test_fivesix_eval_reports_containment_on_the_rendered_dataset(capsys):
     assert r["envelope_radius_predicted_mm"] == pytest.approx(r["envelope_radius_mm"] + 1600 * 0.3, abs=1e-6)
 
 
-def test_default_envelope_on_true_joints_holds_the_rendered_arm():
+@pytest.mark.parametrize("body, realism", [
+    ("capsules", "clean"),
+    # A safety gap the skinned body found, left visible (strict: this fails once it is fixed, so
+    # the mark goes with the fix). On the default data the shipped margin (4 cm) holds 97.5% of
+    # the true arm surface on the true joints (all misses on the upper arms: the gown's shoulder
+    # and sleeve stand further off the bone than the capsule body's); 5 cm holds 99.3%, 6 cm
+    # 99.9% (measured 2026-12-24 on these frames). The margin is the tracker's
+    # (tracker/envelope.py, envelope_body_margin in config/workcell.yaml), not the renderer's.
+    pytest.param("mesh", "thesis", marks=pytest.mark.xfail(
+        strict=True, reason="envelope body_margin 4 cm holds 97.5% of the skinned body's arm (5 cm: 99.3%)")),
+])
+def test_default_envelope_on_true_joints_holds_the_rendered_arm(body, realism):
     """The envelope sizes (body_margin, hand_length) against the renderer: on the true joints the
-    default envelope holds >= 98.5% of the true arm surface (99.7% over six whole sequences),
-    the tracker's bare 5 cm cylinders from shoulder to wrist far less (hands, sleeves, folds)."""
+    default envelope holds >= 98.5% of the true arm surface (99.7% over six whole sequences of
+    the capsule body), the tracker's bare 5 cm cylinders from shoulder to wrist far less (hands,
+    sleeves, folds)."""
     from fivesix_tracking.containment import ArmSurfaceCollector
     from fivesix_tracking.synth.dataset import sequence
     from fivesix_tracking.synth.workcell import Workcell
 
-    wc = Workcell(sequence(4, 4))  # the broadest subject, touching the table
+    seq = sequence(4, 4)
+    seq.body, seq.realism = body, realism
+    wc = Workcell(seq)  # the broadest subject, touching the table
     col = ArmSurfaceCollector(wc)
     frames = []
     for f in wc.frames(40, 46):
@@ -397,3 +411,25 @@ def test_default_envelope_on_true_joints_holds_the_rendered_arm():
     assert np.mean([r.inside for r in rows]) >= 0.985
     bare = containment_rows(data, out, skip_s=0.0, results=res, config=EnvelopeConfig(body_margin=0, hand_length=0))
     assert np.mean([r.inside for r in bare]) < 0.85
+
+
+def test_arm_surface_takes_the_true_capture_times_at_thesis():
+    """At ``thesis`` the stamps are host time (the capture hidden 10-60 ms before them), so the
+    clean timing grid does not give the capture offsets: the collector takes each camera's true
+    capture time from the renderer (it used to fall back to zeros, moving the truth by up to
+    45 ms of arm motion when it was transported to a tracker output's time)."""
+    from fivesix_tracking.containment import ArmSurfaceCollector, camera_capture_offsets
+    from fivesix_tracking.synth.dataset import sequence
+    from fivesix_tracking.synth.workcell import Workcell
+
+    seq = sequence(1, 5, n_frames=3)
+    seq.realism = "thesis"
+    wc = Workcell(seq)
+    col = ArmSurfaceCollector(wc)
+    f = next(wc.frames(2, 3))
+    col.add(f)
+    want = np.array([c.capture_t for c in f.cameras]) - f.t
+    _, labs, dt = col.result().frame(0)
+    assert len(dt) and np.abs(want).max() > 0.003
+    assert set(np.round(dt, 5)) <= set(np.round(want.astype(np.float32), 5))
+    assert not np.allclose(camera_capture_offsets(wc, f.index, f.t), want, atol=0.002)

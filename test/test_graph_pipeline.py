@@ -466,8 +466,14 @@ class Graph:
             self.start_segmenter(c)
         self.start("fusion", "fusion_node", [])
         self.start("tracker", "tracker_node", [])
+        # realism clean (the skinned body, the default): these tests are of the graph's plumbing
+        # (every node up, sets of all four cameras, latency, drop-out, bad messages), which the
+        # thesis level's bursty drops, 15 Hz spells and host stamps would make a matter of luck
+        # on a loaded machine (with thesis the fixture timed out: no set of all four in 90 s);
+        # those effects have their own tests (test_realism) and benches (bench/realism_bench.py)
         self.start("synthetic_workcell", "synthetic_workcell_node",
-                   ["-p", "fps:=5.0", "-p", "frames:=15", "-p", "loop:=true", "-p", "wait_for_subscribers:=1"])
+                   ["-p", "fps:=5.0", "-p", "frames:=15", "-p", "loop:=true", "-p", "wait_for_subscribers:=1",
+                    "-p", "realism:=clean"])
 
     def start(self, name: str, module: str, extra: list[str]) -> NodeProcess:
         proc = NodeProcess.module(NODES + module, ["--params-file", str(PARAMS_FILE), *extra], self.workdir, name,

@@ -89,7 +89,12 @@ def seq_dir(tmp_path_factory) -> Path:
     from fivesix_tracking.synth.workcell import Workcell
 
     out = tmp_path_factory.mktemp("replay") / "s1_a1"
-    write_sequence(Workcell(sequence(1, 1, fps=5.0, n_frames=FRAMES)), out, points=False)
+    seq = sequence(1, 1, fps=5.0, n_frames=FRAMES)
+    # clean (the skinned body, the default): a test that the graph fuses and tracks what the
+    # offline path does, set by set, with the player's start offset measured on the clean timing
+    # model; at thesis the host stamps move frame 0 (the offline path fused a set the player skips)
+    seq.realism = "clean"
+    write_sequence(Workcell(seq), out, points=False)
     return out
 
 

@@ -57,7 +57,11 @@ def test_publishes_four_cameras_and_ground_truth(tmp_path, fps):
         observed = probe.subscribe("/groundtruth/observed", JointState)
         node = NodeProcess.module(NODE, [
             "-p", f"fps:={fps}", "-p", f"frames:={FRAMES}", "-p", "loop:=false", "-p", "stamps:=sequence",
-            "-p", f"prefill:={FRAMES}", "-p", "wait_for_subscribers:=1", "-p", "delay:=0.3"], tmp_path)
+            "-p", f"prefill:={FRAMES}", "-p", "wait_for_subscribers:=1", "-p", "delay:=0.3",
+                # clean: the assertions below are of the clean timing model (colour has its own
+                # stamp); at thesis the registered colour carries the depth's stamp by design
+                # (test_realism), and bursty drops would make the counts a matter of luck
+                "-p", "realism:=clean"], tmp_path)
         try:
             probe.spin_until(lambda: node.poll() is not None, what="the node to publish its frames and exit")
             assert node.poll() == 0, node.stderr

@@ -65,7 +65,10 @@ def test_cache_round_trip(tmp_path, data):
 
 def test_eval_from_a_bag_matches_the_json_contract(tmp_path, capsys):
     out = tmp_path / "s1_a2"
-    assert main(["synth", "--subject", "1", "--action", "2", "--frames", "8", "--no-points", "--out", str(out)]) == 0
+    # clean: a test of the JSON contract and its frame count (8 frames, 3 scored); at thesis a
+    # bursty drop may take one of them (2 == 3 seen), which test_realism covers
+    assert main(["synth", "--subject", "1", "--action", "2", "--frames", "8", "--no-points", "--realism", "clean",
+                 "--out", str(out)]) == 0
     capsys.readouterr()
     assert main(["eval", str(out), "--json"]) == 0
     r = json.loads(capsys.readouterr().out)

@@ -41,7 +41,8 @@ the drops and the render time, as measured.
 Parameters (read-only): ``subject`` (1-5), ``action`` (1-6), ``fps`` (5.0 or 30.0), ``seed``
 (-1: the sequence's own), ``points`` (bool, false: the organised clouds quadruple a frame's bytes,
 README), ``loop`` (bool, true), ``frames`` (0: the whole sequence), ``rig`` (YAML rig file, empty:
-the default four Kinects), ``stamps`` (live | sequence), ``queue_size`` (frames rendered ahead),
+the default four Kinects), ``body`` (mesh | capsules, empty: the skinned mesh), ``realism``
+(thesis | clean, empty: thesis; synth.realism), ``stamps`` (live | sequence), ``queue_size`` (frames rendered ahead),
 ``prefill`` (frames rendered before the first is published, default 2),
 ``wait_for_subscribers`` / ``delay`` (as the player's).
 """
@@ -102,6 +103,10 @@ PARAMS = (
     Param("frames", 0, "render at most this many frames (0: the whole sequence)",
           check=lambda v: v >= 0, expected="an integer >= 0"),
     Param("rig", "", "YAML rig file replacing the default four cameras (empty: default)"),
+    Param("body", "", "the person: mesh (skinned) or capsules (empty: synth.workcell.DEFAULT_BODY, mesh)",
+          check=lambda v: v in ("", "mesh", "capsules"), expected="'', 'mesh' or 'capsules'"),
+    Param("realism", "", "Kinect v2 effects: thesis or clean (empty: synth.realism.DEFAULT_REALISM, thesis)",
+          check=lambda v: v in ("", "thesis", "clean"), expected="'', 'thesis' or 'clean'"),
     Param("stamps", "live", "live: stamps on this machine's clock; sequence: the sequence's own",
           check=lambda v: v in ("live", "sequence"), expected="'live' or 'sequence'"),
     Param("queue_size", 8, "frames rendered ahead at most",
@@ -238,6 +243,9 @@ class SyntheticWorkcellNode(FivesixNode):
             raise NodeError(str(exc)) from None
         if p.frames:
             seq.n_frames = min(seq.n_frames, p.frames)
+        if p.body:  # else the Sequence's default (the skinned mesh)
+            seq.body = p.body
+        seq.realism = p.realism or None  # None: synth.realism.DEFAULT_REALISM
         return Workcell(seq, rig)
 
     def _pub(self, topic: str, cls: Any) -> None:

@@ -166,7 +166,7 @@ THESIS = Realism(
 )
 LEVELS = {"clean": CLEAN, "thesis": THESIS}
 #: the level ``fivesix synth`` / ``fivesix eval`` and every Workcell use when none is given
-DEFAULT_REALISM = "clean"
+DEFAULT_REALISM = "thesis"
 
 
 def realism_level(level: "Realism | str | None" = None) -> Realism:

@@ -39,6 +39,8 @@ from .timing import (EPOCH_NS, CameraClock, TimingModel, frame_times, frame_time
 COLOUR_SCALE = 1.0 / 3.0  # the colour camera is rendered at 640x360 (of 1920x1080)
 OBSERVED_MIN_PIXELS = 40
 BODIES = ("capsules", "mesh")
+#: the body every Sequence gets unless told (issue 12: the skinned mesh; "capsules" on request)
+DEFAULT_BODY = "mesh"
 
 # Which labels show each joint: a joint is observed when enough valid-depth pixels of the
 # limb ending in it are seen by at least one camera.
@@ -109,8 +111,9 @@ class Sequence:
     seed: int = 0
     name: str = "sequence"
     meta: dict = field(default_factory=dict)
-    #: the person's body: "capsules" (``synth.body``) or "mesh" (``synth.mesh_body``, skinned)
-    body: str = "capsules"
+    #: the person's body: "mesh" (``synth.mesh_body``, skinned; :data:`DEFAULT_BODY`) or
+    #: "capsules" (``synth.body``, the shapes the tracker fits)
+    body: str = DEFAULT_BODY
     #: synth.realism level name (None: realism.DEFAULT_REALISM)
     realism: str | None = None
 
@@ -326,7 +329,7 @@ class Workcell:
         self._tick("colour_model", t0)
         true_mm = np.where(np.isfinite(hd.depth), np.minimum(hd.depth * 1000.0, 65535.0), 0.0)
         frame = CameraFrame(view.cam.name, intr, depth, colour, labels, ft.depth, ft.colour, ft.points,
-                            np.rint(true_mm).astype(np.uint16))
+                            np.rint(true_mm).astype(np.uint16), capture_t=float(ft.t_depth))
         return frame, ft
 
     def _tools_at(self, i: int, r: np.random.Generator):
