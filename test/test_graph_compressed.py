@@ -64,8 +64,10 @@ def camera_topics() -> list[str]:
 @pytest.fixture(scope="module")
 def seq_dir(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("graph_compressed") / "s1_a1"
+    # realism clean: a test of the compressed path (live equals offline per frame), which the thesis
+    # level's bursty drops made short of frames for a camera (3 of 4 in one fresh-clone run)
     assert cli_main(["synth", "--subject", "1", "--action", "1", "--frames", str(FRAMES), "--no-points",
-                     "--compressed", "--out", str(out)]) == 0
+                     "--realism", "clean", "--compressed", "--out", str(out)]) == 0
     return out
 
 

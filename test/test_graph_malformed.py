@@ -137,6 +137,8 @@ class Rig:
                 *common, "-r", f"{FUSED}:={FUSION_OUT}", "-p", "fusion:camera_timeout:=60.0",
                 # the probe publishes the person clouds here (fusion's guard expects segmenter_<camera>)
                 "-p", "fusion:expected_input_publishers:=[malformed_probe]",
+                # the rig's stamps run ahead of the clock a frame a message (as for the tracker below)
+                "-p", "fusion:max_future:=1000.0",
                 "-p", "fusion:log_throttle:=0.0", "-p", "fusion:diagnostics_period:=0.2"], workdir, "fusion"),
             "tracker": NodeProcess.module(NODES + "tracker_node", [
                 *common, "-p", "tracker:input_timeout:=60.0", "-p", "tracker:log_throttle:=0.0",

@@ -49,10 +49,12 @@ def prefix(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def synth_dir(tmp_path_factory) -> Path:
-    """A ``fivesix synth`` output directory (bag/, workcell.yaml, body.yaml), 12 frames at 5 Hz."""
+    """A ``fivesix synth`` output directory (bag/, workcell.yaml, body.yaml), 12 frames at 5 Hz;
+    realism clean: these tests are of the launch path (the bag's first frames tracked: the
+    thesis level's drops and rate halving can take a camera's first frames by design)."""
     out = tmp_path_factory.mktemp("synth") / "s1_a5"
     proc = subprocess.run([sys.executable, "-m", "fivesix_tracking.cli", "synth", "--subject", "1", "--action", "5",
-                           "--frames", str(FRAMES), "--no-points", "--out", str(out)],
+                           "--frames", str(FRAMES), "--no-points", "--realism", "clean", "--out", str(out)],
                           capture_output=True, text=True, timeout=600, stdin=subprocess.DEVNULL)
     assert proc.returncode == 0, proc.stderr
     return out

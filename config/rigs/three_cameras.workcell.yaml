@@ -59,6 +59,7 @@
       diagnostics_period: 1.0         # s between /diagnostics messages
       log_throttle: 5.0               # s: at most one warning per kind of dropped input
       min_valid_depth: 0.02           # a depth image with less depth than this share of pixels (all zero, NaN) is a blind camera: reported, not segmented
+      transport: raw                  # raw Image topics, or compressed: image_transport's compressedDepth + compressed (fivesix launch --transport)
       detection:
         colour:                       # colour seeds (thesis 3.2.1.1.1-2)
           gown: {h: [93, 126], s: [60, 255], v: [40, 255]}      # blue gown, HSV box
@@ -160,6 +161,7 @@ fusion:
     # measured on a 30 Hz synth bag, bench/graph_bench.py: 629 of 733 sets with all four).
     timeout: 0.05
     camera_timeout: 1.0               # a camera silent this long (s) is fused without, and reported
+    max_future: 0.5                   # a cloud stamped more than this (s) ahead of the node's clock is dropped
     min_cameras: 1                    # sets with fewer cameras are dropped
     voxel_size_m: 0.015               # voxel grid edge (m; 0 = none)
     voxel_first: true                 # voxel grid before the outlier filter (cheaper)

@@ -65,7 +65,7 @@ Sets are fused in a worker thread, in stamp order: a set emitted while the previ
 still being fused replaces the one waiting (``skipped_busy``), so an overloaded machine skips
 sets instead of queueing stale ones.
 
-Parameters (read-only): ``slop``, ``timeout``, ``camera_timeout`` (s), ``min_cameras``,
+Parameters (read-only): ``slop``, ``timeout``, ``max_future``, ``camera_timeout`` (s), ``min_cameras``,
 ``diagnostics_period``, ``log_throttle`` (s), ``expected_input_publishers``, and every field of
 :class:`~fivesix_tracking.fusion.FusionConfig` under its own name (``voxel_size_m``,
 ``outlier_filter``, ...); ``workcell_frame`` and the camera table come from the ``/**`` block.
@@ -113,6 +113,9 @@ PARAMS = (
           check=lambda v: 0 < v <= 10, expected="seconds in (0, 10]"),
     Param("timeout", 0.05, "a set short of a live camera is emitted once a cloud arrives this long "
           "after slop (s)", check=lambda v: 0 <= v <= 10, expected="seconds in [0, 10]"),
+    Param("max_future", 0.5, "a cloud stamped more than this (s) ahead of the node's clock is dropped and "
+          "counted (a rogue or a wrong clock must not open sets in the future)", check=lambda v: v > 0,
+          expected="seconds > 0"),
     Param("camera_timeout", 1.0, "a camera silent this long (wall s) is fused without and reported stale",
           check=lambda v: v > 0, expected="seconds > 0"),
     Param("min_cameras", 1, "sets with fewer cameras are dropped", check=lambda v: v >= 1,
@@ -188,6 +191,7 @@ class FusionNode(FivesixNode):
         self.fuse_cpu_ms: deque[float] = deque(maxlen=100)  # the core call's own CPU (thread time)
         self.last_set: dict[str, Any] = {}
         self.dropped_late = 0
+        self.dropped_future = 0
         self.dropped_incomplete = 0
         self.nonfinite = {c: 0 for c in self.order}  # points left out of the clouds: NaN or inf
         self.fuse_errors = 0
@@ -256,6 +260,14 @@ class FusionNode(FivesixNode):
         msg = raw.point_cloud(data, topic)
         xyz, nonfinite = msgs.cloud_to_points(msg, topic, frame_id=self.by_name[camera].frame_id)
         stamp = msgs.header_ns(msg)
+        now_ns = self.get_clock().now().nanoseconds
+        if now_ns > 0 and stamp > now_ns + int(self.p.max_future * NS_PER_S):  # (sim time before /clock: 0)
+            self.dropped_future += 1
+            self.get_logger().warning(
+                f"{topic}: cloud stamped {(stamp - now_ns) / NS_PER_S:.3f} s ahead of this node's clock "
+                f"(> max_future {self.p.max_future:g} s): dropped ({self.dropped_future} so far)",
+                throttle_duration_sec=self.p.log_throttle)
+            return
         if nonfinite:
             self.nonfinite[camera] += nonfinite
             self.get_logger().warning(
@@ -426,7 +438,7 @@ class FusionNode(FivesixNode):
             "fuse_ms_mean": float(np.mean(ms)) if ms else math.nan, "fuse_ms_max": float(np.max(ms)) if ms else math.nan,
             "fuse_cpu_ms_mean": float(np.mean(self.fuse_cpu_ms)) if self.fuse_cpu_ms else math.nan,
             "dropped_late": self.dropped_late, "dropped_incomplete": self.dropped_incomplete,
-            "skipped_busy": self.worker.replaced, "fuse_errors": self.fuse_errors,
+            "dropped_future": self.dropped_future, "skipped_busy": self.worker.replaced, "fuse_errors": self.fuse_errors,
             "dropped_bad_messages": sum(bad.values()), "dropped_nonfinite_points": sum(self.nonfinite.values()),
             "spoofed_cameras": spoofed, "dropped_spoofed": sum(self.dropped_spoofed.values())}))
         self.pub_diag.publish(msgs.diagnostic_array(statuses, self.last_in_ns))
