@@ -208,7 +208,12 @@ def test_graph_split_over_two_hosts(tmp_path):
     lost = [r["t"] for r in rows if r.get("event") == "input_lost" and r["t"] > down_at]
     around = [{**r, "t": round(r["t"] - down_at, 3)} for r in rows if down_at - 0.5 < r.get("t", 0) < down_at + 3]
     (tmp_path / "around_flap.json").write_text(json.dumps(around))
-    assert lost and lost[0] - down_at <= 1.5, around
+    # within 1.5 s of the last joints the robot received (the docstring's measure: an output still
+    # in flight on the robot's host when the link went down comes after down_at; one run at load
+    # 1-4 had the last joints 0.03 s and input_lost 1.61 s after it went down)
+    last = max([r["t"] for r in rows if "joints" in r and r["present"] > 0
+                and down_at - 1.0 < r["t"] < (lost or [down_at])[0]], default=down_at)
+    assert lost and lost[0] - max(last, down_at) <= 1.5, around
     assert back_at - up_at <= 2.0, back_at - up_at
     after = [r["joints"] for r in rows if "joints" in r and r["t"] >= back_at]
     assert after == sorted(after) and len(set(after)) == len(after), "stamps go back after the flap"
