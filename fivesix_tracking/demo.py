@@ -37,6 +37,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from .supervision import exit_text
+
 ACTION_TEXT = {
     1: "waving both extended arms left and right",
     2: "crossing the arms horizontally, one behind the back",
@@ -198,15 +200,6 @@ def pick_domain(requested: int | None) -> tuple[int, str]:
     return 1 + os.getpid() % 101, "isolated"
 
 
-def _exit_text(code: int) -> str:
-    if code < 0:
-        try:
-            return f"was killed by {signal.Signals(-code).name}"
-        except ValueError:
-            return f"was killed by signal {-code}"
-    return f"exited with code {code}"
-
-
 # ------------------------------------------------------------------------------ the run
 class _Run:
     def __init__(self, args: Any) -> None:
@@ -316,7 +309,7 @@ def run(args: Any) -> int:
                 ended = graph.exited()
                 if ended is not None:
                     inst, code = ended
-                    r.fail(f"{inst.name} {_exit_text(code)} "
+                    r.fail(f"{inst.name} {exit_text(code)} "
                            f"({'while running' if state in ('running', 'draining') else 'while starting'})",
                            graph, [inst.name])
                     break
@@ -400,7 +393,7 @@ def run(args: Any) -> int:
     if stop_failed and r.outcome != "failed":
         for inst, p in graph.procs:
             if p.returncode:
-                warn(f"fivesix demo: {inst.name} did not end cleanly on SIGINT: {_exit_text(p.returncode)}; "
+                warn(f"fivesix demo: {inst.name} did not end cleanly on SIGINT: {exit_text(p.returncode)}; "
                      f"its last lines ({graph.log_paths.get(inst.name)}):")
                 for ln in graph.tail(inst.name, TAIL_LINES):
                     warn(f"    {ln}")
