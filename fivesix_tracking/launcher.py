@@ -287,6 +287,10 @@ def bag_params(bag: Path, params_file: Path | None, role: str = "all") -> dict[s
     if role == "all":  # fusion takes every camera's person cloud, the tracker the fused one
         downstream = [f"/{b}/person/points" for b in _base_names(params_file)] + ["/fivesix/person/points"]
         out["player"].append(("wait_downstream", downstream))
+        # a subscription in the graph is not yet fusion's publisher matched to the tracker (the
+        # player cannot see that pair): a second for their discovery, or the bag's first frames
+        # go untracked (first joints 0.65 s into a 12-frame bag in one fresh-clone run)
+        out["player"].append(("delay", 1.0))
     body = bag.parent / "body.yaml"
     own = params_file is not None and params_file.resolve() == (bag.parent / "workcell.yaml").resolve()
     if body.is_file() and (own or not _tracker_sets_body(params_file)):
