@@ -104,3 +104,37 @@ def test_node_stops_with_0_at_any_moment(tmp_path, phase, signals):
     # its segments go; a port file (fastrtps_port*) stays while another participant of the
     # domain on this machine still uses it (Fast DDS unlinks it with its last user)
     assert not [p for p in owned if p.exists() and "fastrtps_port" not in p.name], owned
+
+
+_LOCK_HELD = r"""
+import os, signal, sys, time
+from fivesix_tracking.nodes import stopping
+stopping.install("importing")  # as a node process's early install: handlers and the listener
+stopping.set_phase("starting")
+with stopping.stop_event()._cond:  # the main thread inside a lock the stop takes (Event.wait's)
+    os.kill(os.getpid(), signal.SIGINT)
+    t = time.monotonic()
+    while time.monotonic() - t < 0.5:  # bytecodes: where Python runs a handler
+        pass
+print("released", flush=True)
+while True:  # a start-up that never reaches a safe point: the watchdog ends it
+    time.sleep(0.01)
+"""
+
+
+def test_a_signal_while_the_main_thread_holds_the_stop_lock_still_stops():
+    """A Python signal handler runs in the main thread wherever it is: one that took the stop
+    event's lock while the main thread held it waited on itself for good (a segmenter under
+    ``ros2 launch`` SIGKILLed 10 s after a group SIGINT). The listener thread acts instead."""
+    import subprocess
+
+    proc = subprocess.Popen([sys.executable, "-c", _LOCK_HELD], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, cwd=Path(__file__).resolve().parents[1])
+    try:
+        out, err = proc.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, err = proc.communicate()
+        pytest.fail(f"deadlocked: still running after 30 s\n{out}\n{err}")
+    assert proc.returncode == 0, (out, err)
+    assert "released" in out and "stop requested during start-up" in err, (out, err)

@@ -21,7 +21,9 @@ A node process goes through four phases, and a stop signal does what fits each:
 
 The C-level signal handler also writes the signal to a pipe (``signal.set_wakeup_fd``) that a
 listener thread reads, so a main thread stuck in a C call (where Python handlers cannot run)
-does not keep the stop from starting. The first signal also starts a watchdog: a clean stop that has not ended within
+does not keep the stop from starting; in a node's own process the listener alone acts on it
+(a Python handler runs in the main thread wherever it was, possibly holding a lock the stop
+needs: a deadlock only SIGKILL ended). The first signal also starts a watchdog: a clean stop that has not ended within
 :data:`GRACE_S` ends the process with code 1 after removing this process's own Fast DDS
 shared-memory files (a process that exits without destroying its participant leaves about 70 MB in
 ``/dev/shm``; ROS_NOTES). ``PR_SET_PDEATHSIG`` asks the kernel for a SIGTERM when the parent
@@ -59,6 +61,7 @@ class _State:
         self.installed = False
         self.previous: dict[int, Any] = {}
         self.label = "fivesix"
+        self.listening = False  # the listener thread reads the wakeup pipe
 
 
 _state = _State()
@@ -168,7 +171,14 @@ def _on_signal(signum: int) -> None:
 
 
 def _handler(signum: int, _frame: Any) -> None:
-    _on_signal(signum)
+    # Python runs this in the main thread between two bytecodes, wherever the main thread is:
+    # inside ``with lock:`` of the very lock :func:`_on_signal` takes (the stop event's
+    # condition, threading's own when it starts a thread), which deadlocks the process for
+    # good (the listener then waits on ``_once``; launch SIGKILLs it). With the listener
+    # thread reading the wakeup pipe, the handler does nothing: C wrote the signal to the pipe
+    # before calling it.
+    if not _state.listening:
+        _on_signal(signum)
 
 
 def _listen(fd: int) -> None:
@@ -198,6 +208,7 @@ def _start_listener() -> None:
         os.close(w)
         return
     threading.Thread(target=_listen, args=(r,), name="stop-listener", daemon=True).start()
+    _state.listening = True
 
 
 def exit_process(code: int) -> None:
