@@ -398,13 +398,13 @@ def run(args: Any) -> int:
                 for ln in graph.tail(inst.name, TAIL_LINES):
                     warn(f"    {ln}")
     if totals["truth_frames"]:
-        for ln in summary_lines(totals, summary, seconds=ran_s, fps=r.fps):
+        for ln in summary_lines(totals, summary, seconds=ran_s, fps=r.fps, envelope=score.envelope()):
             say(ln)
     else:
         say("no ground-truth frame was heard: nothing to score")
     if node is not None and node.bad_messages:
         say(f"  {node.bad_messages} messages did not parse (dropped)")
-    result = {"sequence": seq.name, "fps": r.fps, "seconds": ran_s, "outcome": r.outcome, **totals,
+    result = {"sequence": seq.name, "fps": r.fps, "seconds": ran_s, "outcome": r.outcome, **totals, **score.envelope(),
               **{k: summary.get(k) for k in ("frames", "frames_without_output", "accuracy_10cm", "mean_error_mm",
                                              "miss_rate", "false_rate", "n_pairs", "n_missed", "n_false")},
               "per_joint": summary.get("per_joint"), "dropped_tail": score.dropped_tail,

@@ -95,6 +95,7 @@ class LiveScore:
     _latency_ms: list[float] = field(default_factory=list, init=False, repr=False)  # from skip_s on
     _recv_ns: list[int] = field(default_factory=list, init=False, repr=False)  # from skip_s on
     _summary: dict | None = field(default=None, init=False, repr=False)
+    _envelope: dict[int, tuple[float, float]] = field(default_factory=dict, init=False, repr=False)
     t0_ns: int | None = field(default=None, init=False)  # the first ground-truth frame's stamp
     start_ns: int | None = field(default=None, init=False)  # the first output's receipt: the start
     first_truth_recv_ns: int | None = field(default=None, init=False)
@@ -161,6 +162,34 @@ class LiveScore:
         if stamp_ns >= self.scored_from_ns:
             self._latency_ms.append(latency)
             self._recv_ns.append(recv_ns)
+
+    def add_envelope(self, stamp_ns: int, radius_m: Any, radius_predicted_m: Any = None) -> None:
+        """The tracker's published envelope for the output of input stamp ``stamp_ns``
+        (``/fivesix/status``: ``envelope_radius_m``, ``envelope_radius_predicted_m``, the mean
+        capsule radius of the current and the predicted envelope, latency growth included). A
+        value that is not a finite number is ignored (the tracker's status is JSON: anything may come)."""
+        def num(x: Any) -> float:
+            try:
+                v = float(x)
+            except (TypeError, ValueError):
+                return float("nan")
+            return v if np.isfinite(v) else float("nan")
+
+        cur = num(radius_m)
+        if np.isfinite(cur):
+            self._envelope[int(stamp_ns)] = (cur, num(radius_predicted_m))
+
+    def envelope(self) -> dict[str, Any]:
+        """Over the outputs stamped from ``skip_s`` after the start on: ``envelope_radius_mm_mean``
+        and ``envelope_radius_predicted_mm_mean`` (mean over outputs of the envelope's mean capsule
+        radius; None without any), ``envelope_outputs`` (outputs with a radius)."""
+        start = self.scored_from_ns
+        rows = [v for s, v in self._envelope.items() if start is not None and s >= start]
+        cur = np.array([r[0] for r in rows])
+        pre = np.array([r[1] for r in rows if np.isfinite(r[1])])
+        return {"envelope_radius_mm_mean": round(1000.0 * float(cur.mean()), 1) if len(cur) else None,
+                "envelope_radius_predicted_mm_mean": round(1000.0 * float(pre.mean()), 1) if len(pre) else None,
+                "envelope_outputs": len(cur)}
 
     def close_truth(self) -> None:
         """No more ground-truth frames are taken (the run's end: the graph may still be busy
@@ -312,8 +341,9 @@ def live_line(elapsed_s: float, w: Window, summary: dict, cameras: Sequence[str]
             f"cameras {cameras_text(cameras)}")
 
 
-def summary_lines(totals: dict, summary: dict, *, seconds: float | None = None, fps: float | None = None) -> list[str]:
-    """The demo's closing summary."""
+def summary_lines(totals: dict, summary: dict, *, seconds: float | None = None, fps: float | None = None,
+                  envelope: dict | None = None) -> list[str]:
+    """The demo's closing summary (``envelope``: :meth:`LiveScore.envelope`, a line of its own)."""
     head = f"{seconds:.1f} s from the first tracker output; " if seconds is not None else ""
     rate = ""
     if totals.get("truth_hz") is not None:
@@ -327,4 +357,6 @@ def summary_lines(totals: dict, summary: dict, *, seconds: float | None = None, 
         f"p99 {_f(totals['latency_p99_ms'], '.0f')} ms (input stamp -> received here)",
         f"  accuracy@10cm {_f(summary.get('accuracy_10cm'), '.3f')}, "
         f"mean error {_f(summary.get('mean_error_mm'), '.1f')} mm, missed {_f(summary.get('miss_rate'), '.3f')}, false {_f(summary.get('false_rate'), '.3f')}",
-    ]
+    ] + ([f"  envelope mean radius {_f(envelope.get('envelope_radius_mm_mean'), '.0f')} mm, predicted "
+          f"{_f(envelope.get('envelope_radius_predicted_mm_mean'), '.0f')} mm (over {envelope.get('envelope_outputs', 0)} "
+          "outputs; the arm capsules the robot avoids, latency growth included)"] if envelope else [])

@@ -29,10 +29,22 @@ from rclpy.signals import SignalHandlerOptions
 
 from fivesix_tracking.launcher import clean_stale_shm
 from fivesix_tracking.nodes.qos import sensor_qos, reliable_qos, is_sensor_topic
+from fivesix_tracking.nodes.runtime import FASTDDS_PROFILE, FASTDDS_PROFILE_ENV, shipped_file
 
 DEADLINE_S = 60.0  # generous: a loaded 2-core machine, first discovery can take seconds
 DOMAIN_ID = 1 + os.getpid() % 101
 
+
+def use_node_shm_profile() -> None:
+    """Give this test process the nodes' 64 MB shared-memory Fast DDS profile (ROS_NOTES, "Large
+    messages": a probe that publishes or hears images or clouds loses most of them in the default
+    segment). Fast DDS reads the profile at the process's first participant, so a module calls
+    this when it is collected; a profile the user set (``FASTDDS_DEFAULT_PROFILES_FILE``) wins.
+    test_multihost clears it for its own nodes (an inherited profile was its receive-buffer
+    errors)."""
+    profile = shipped_file(FASTDDS_PROFILE)
+    if profile is not None and "FASTDDS_DEFAULT_PROFILES_FILE" not in os.environ:
+        os.environ.setdefault(FASTDDS_PROFILE_ENV, str(profile))
 
 
 # Fixtures every graph test module imports: no stale Fast DDS segments, localhost discovery,

@@ -71,6 +71,9 @@ def test_demo_runs_the_live_graph_and_scores_it(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["outcome"] == "done" and summary["frames"] > 10 and summary["outputs"] > 5, summary
     assert 0 < summary["latency_p50_ms"] < 5000 and summary["accuracy_10cm"] is not None
+    # the envelope the robot avoids (issue 14): the tracker's published radii, heard on /fivesix/status
+    assert summary["envelope_outputs"] > 0 and summary["envelope_radius_mm_mean"] > 0, summary
+    assert re.search(r"envelope mean radius \d+ mm, predicted \d+ mm", text), text
     png = out / "snapshot.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
     assert_all_gone(child_pids(out))

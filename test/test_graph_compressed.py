@@ -18,7 +18,6 @@ Deadlines, never fixed sleeps; the probe's best-effort messages are resent until
 
 from __future__ import annotations
 
-import os
 import re
 import struct
 import time
@@ -34,17 +33,12 @@ from fivesix_tracking.bag.layout import camera_topic
 from fivesix_tracking.cli import main as cli_main
 from fivesix_tracking.nodes import msgs
 from fivesix_tracking.nodes.qos import sensor_qos
-from fivesix_tracking.nodes.runtime import FASTDDS_PROFILE, FASTDDS_PROFILE_ENV, shipped_file
 from graph_util import _ros_env, _shm  # noqa: F401  (autouse fixtures)
-from graph_util import NodeProcess, Probe, graph_env, status_values, stop_all
+from graph_util import NodeProcess, Probe, graph_env, status_values, stop_all, use_node_shm_profile
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning:lark.*")
 
-# the player's images go through the nodes' 64 MB shared-memory profile (set before the first
-# participant of this process, as test_graph_replay does)
-_PROFILE = shipped_file(FASTDDS_PROFILE)
-if _PROFILE is not None and "FASTDDS_DEFAULT_PROFILES_FILE" not in os.environ:
-    os.environ.setdefault(FASTDDS_PROFILE_ENV, str(_PROFILE))
+use_node_shm_profile()  # set when collected: before this process's first participant
 
 NODES = "fivesix_tracking.nodes."
 CAMERAS = [f"kinect2_{k}" for k in (1, 2, 3, 4)]

@@ -21,7 +21,6 @@ fixed sleeps.
 from __future__ import annotations
 
 import json
-import os
 import re
 import time
 from pathlib import Path
@@ -37,17 +36,12 @@ from fivesix_tracking.camera import deproject
 from fivesix_tracking.joints import JOINT_NAMES
 from fivesix_tracking.nodes import msgs
 from fivesix_tracking.nodes.qos import reliable_qos, sensor_qos
-from fivesix_tracking.nodes.runtime import FASTDDS_PROFILE, FASTDDS_PROFILE_ENV, shipped_file
 from graph_util import _ros_env, _shm  # noqa: F401  (autouse fixtures)
-from graph_util import NodeProcess, Probe, stop_all
+from graph_util import NodeProcess, Probe, stop_all, use_node_shm_profile
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning:lark.*")
 
-# The probe publishes 7 MB organised clouds: the nodes' 64 MB shared-memory segment (as in
-# test_graph_pipeline), set before the first participant of this process.
-_PROFILE = shipped_file(FASTDDS_PROFILE)
-if _PROFILE is not None and "FASTDDS_DEFAULT_PROFILES_FILE" not in os.environ:
-    os.environ.setdefault(FASTDDS_PROFILE_ENV, str(_PROFILE))
+use_node_shm_profile()  # set when collected: before this process's first participant
 
 PARAMS_FILE = Path(__file__).resolve().parents[1] / "config" / "workcell.yaml"
 NODES = "fivesix_tracking.nodes."

@@ -18,7 +18,6 @@ Deadlines are tens of seconds (a loaded 2-core machine); conditions are waited o
 from __future__ import annotations
 
 import json
-import os
 import re
 import time
 from pathlib import Path
@@ -35,22 +34,16 @@ from visualization_msgs.msg import Marker, MarkerArray
 from fivesix_tracking.joints import JOINT_INDEX, JOINT_NAMES, TRACKED_JOINTS
 from fivesix_tracking.nodes import markers, msgs
 from fivesix_tracking.nodes.qos import sensor_qos
-from fivesix_tracking.nodes.runtime import FASTDDS_PROFILE, FASTDDS_PROFILE_ENV, shipped_file
 from fivesix_tracking.tracker import build_tracker, make_config
 from fivesix_tracking.tracker.body_config import body_config_from_dict
 from fivesix_tracking.tracker.envelope import ARMS
 from fivesix_tracking.tracker.shapes import ARM_BONES
 from graph_util import _ros_env, _shm  # noqa: F401  (autouse fixtures)
-from graph_util import NodeProcess, Probe, error_lines, graph_env, stop_all
+from graph_util import NodeProcess, Probe, error_lines, graph_env, stop_all, use_node_shm_profile
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning:lark.*")
 
-# The probe here publishes camera images (650 KB): it needs the nodes' 64 MB shared-memory
-# segment (ROS_NOTES, "Large messages"), or best effort loses most of them. Fast DDS reads the
-# profile at the process's first participant, so it is set when the tests are collected.
-_PROFILE = shipped_file(FASTDDS_PROFILE)
-if _PROFILE is not None and "FASTDDS_DEFAULT_PROFILES_FILE" not in os.environ:
-    os.environ.setdefault(FASTDDS_PROFILE_ENV, str(_PROFILE))
+use_node_shm_profile()  # set when collected: before this process's first participant
 
 REPO = Path(__file__).resolve().parents[1]
 PARAMS_FILE = REPO / "config" / "workcell.yaml"

@@ -42,7 +42,6 @@ staleness is tested in test_graph_pipeline).
 from __future__ import annotations
 
 import json
-import os
 import time
 from pathlib import Path
 
@@ -57,18 +56,12 @@ from fivesix_tracking import graph_measure as gm
 from fivesix_tracking.joints import JOINT_NAMES, TRACKED_JOINTS
 from fivesix_tracking.nodes import msgs
 from fivesix_tracking.nodes.qos import sensor_qos
-from fivesix_tracking.nodes.runtime import FASTDDS_PROFILE, FASTDDS_PROFILE_ENV, shipped_file
 from graph_util import _ros_env, _shm  # noqa: F401  (autouse fixtures)
-from graph_util import NodeProcess, Probe, graph_env
+from graph_util import NodeProcess, Probe, graph_env, use_node_shm_profile
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning:lark.*")
 
-# the probe publishes camera images (the warm-up) and hears fused clouds: give it the nodes'
-# shared-memory profile (read at the process's first participant, so set when the module is
-# collected)
-_PROFILE = shipped_file(FASTDDS_PROFILE)
-if _PROFILE is not None and "FASTDDS_DEFAULT_PROFILES_FILE" not in os.environ:
-    os.environ.setdefault(FASTDDS_PROFILE_ENV, str(_PROFILE))
+use_node_shm_profile()  # set when collected: before this process's first participant
 
 NODES = "fivesix_tracking.nodes."
 CAMERAS = [f"kinect2_{k}" for k in (1, 2, 3, 4)]

@@ -205,3 +205,27 @@ def test_bad_fps():
     with pytest.raises(ValueError, match="fps"):
         LiveScore(fps=0.0)
     assert LiveScore(fps=30.0).tol_ns == 16_666_667  # half a period
+
+
+def test_envelope_radius_from_one_second_on_and_bad_values_ignored():
+    """The demo's envelope line (issue 14): the mean over outputs of the tracker's published mean
+    capsule radius, from the scored start on, as the other totals are."""
+    s = LiveScore(fps=5.0)
+    s.add_estimate(T0, truth(0), T0)  # the start
+    s.add_envelope(T0, 0.9, 1.2)  # before 1 s: not counted
+    for k in range(5, 10):
+        stamp = feed_truth(s, k)
+        s.add_estimate(stamp, truth(k), stamp + 50 * MS)
+        s.add_envelope(stamp, 0.10 + 0.01 * k, None if k == 9 else 0.30)
+    s.add_envelope(T0 + 2 * S + 1, "nan", 0.3)  # not a number / not finite: ignored
+    s.add_envelope(T0 + 2 * S + 2, None)
+    s.settle(T0 + 10 * S)
+    env = s.envelope()
+    assert env["envelope_outputs"] == 5
+    assert env["envelope_radius_mm_mean"] == pytest.approx(170.0)  # 150 .. 190 mm
+    assert env["envelope_radius_predicted_mm_mean"] == pytest.approx(300.0)  # the 4 with a value
+    text = "\n".join(summary_lines(s.totals(), s.summary(), envelope=env))
+    assert "envelope mean radius 170 mm, predicted 300 mm (over 5 outputs" in text
+    assert "envelope" not in "\n".join(summary_lines(s.totals(), s.summary()))
+    assert LiveScore(fps=5.0).envelope() == {"envelope_radius_mm_mean": None,
+                                              "envelope_radius_predicted_mm_mean": None, "envelope_outputs": 0}

@@ -9,7 +9,8 @@ topic                               type                                kept
 ``/fivesix/joints``                 geometry_msgs/PoseArray             every one -> the score (estimate)
 ``/groundtruth/joints``             geometry_msgs/PoseArray             every one -> the score (truth)
 ``/groundtruth/observed``           sensor_msgs/JointState              every one -> the score (flags)
-``/fivesix/status``                 std_msgs/String (JSON)              the fusion's last set's cameras
+``/fivesix/status``                 std_msgs/String (JSON)              fusion's last set's cameras; the
+                                                                        tracker's envelope radii -> the score
 ``/fivesix/person/points``          sensor_msgs/PointCloud2             the newest few (the snapshot)
 ``/fivesix/arm_cylinders``          visualization_msgs/MarkerArray      the newest few, by stamp
 ==================================  ==================================  ==================================
@@ -94,10 +95,16 @@ class DemoMonitor(Node):
         self.score.add_observed(msgs.header_ns(msg), msgs.joint_state_to_observed(msg, OBSERVED_TOPIC), now)
 
     def on_status(self, msg: String) -> None:
-        """Note the cameras of the last fused set from fusion's ``/fivesix/status``."""
+        """Note the cameras of fusion's last set, and the tracker's envelope radii, from ``/fivesix/status``."""
         d = msgs.string_json(msg, STATUS_TOPIC)
         if d.get("node") == "fusion" and d.get("event") == "set":
             self.last_set_cameras = [str(c) for c in d.get("cameras", [])]
+        elif d.get("node") == "tracker" and "envelope_radius_m" in d and not d.get("heartbeat"):
+            try:
+                stamp = int(d.get("stamp_ns"))
+            except (TypeError, ValueError):
+                return
+            self.score.add_envelope(stamp, d.get("envelope_radius_m"), d.get("envelope_radius_predicted_m"))
 
     def on_cloud(self, msg: PointCloud2) -> None:
         """Keep the fused cloud (for the containment score) and count it."""
