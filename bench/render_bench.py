@@ -17,6 +17,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import numba
+
 from fivesix_tracking.synth.dataset import sequence
 from fivesix_tracking.synth.output import write_sequence
 from fivesix_tracking.synth.workcell import Workcell
@@ -41,6 +43,7 @@ def main() -> None:
     it = wc.frames()
     next(it)  # warm-up: numba compile / cache load
     wc.stage_s.clear()
+    wc.substage_s.clear()
     t0 = time.perf_counter()
     c0 = time.process_time()
     n = sum(1 for _ in it)
@@ -56,6 +59,8 @@ def main() -> None:
         "ms_per_frame": round(1000 * wall / n, 1),
         "cpu_ms_per_frame": round(1000 * cpu / n, 1),
         "stage_ms_per_frame": {k: round(1000 * v / n, 1) for k, v in sorted(wc.stage_s.items())},
+        "substage_ms_per_frame": {k: round(1000 * v / n, 1) for k, v in sorted(wc.substage_s.items())},
+        "numba_threads": numba.get_num_threads(),
         "target_ms_per_frame": 150,
         "load_average_1min": round(os.getloadavg()[0], 2),
     }

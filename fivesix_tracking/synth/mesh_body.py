@@ -363,13 +363,18 @@ class MeshBody:
         return lab
 
     # -- posing -------------------------------------------------------------------------------
-    def posed(self, j: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
+    def bone_frames(self, j: np.ndarray) -> np.ndarray:
+        """(11, 4, 4) bone->world transforms of the pose ``j`` (9, 3), a hand on the table laid flat."""
+        return S.bone_frames(np.asarray(j, np.float64), self.hip_drop, (TABLE_TOP, TABLE_X, TABLE_Y),
+                             self.subject.hand_length)
+
+    def posed(self, j: np.ndarray, t: float, frames: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Vertices and vertex normals (n, 3) of the dressed body with joints ``j`` (9, 3) at
         time ``t`` (s): skinned, then the sleeves sag and fold. The normals are the dressed rest
         normals carried by the skin's rotations (the sag and folds tilt them a little; the
-        shading does not need that)."""
-        frames = S.bone_frames(np.asarray(j, np.float64), self.hip_drop,
-                               (TABLE_TOP, TABLE_X, TABLE_Y), self.subject.hand_length)
+        shading does not need that). ``frames``: :meth:`bone_frames` of ``j`` if known."""
+        if frames is None:
+            frames = self.bone_frames(j)
         mats = S.skin_matrices(frames, self.rest_frames)
         V = S.skin(self.dressed, self.W, mats)
         N0 = S.skin_normals(self.dressed_normals, self.W, mats)
@@ -396,11 +401,14 @@ class MeshBody:
             V[m] += (0.005 * c.looseness * np.sin(2 * np.pi * x / 0.07 + ph[6] + 0.8 * t + self.sleeve_phase[m]))[:, None] * N0[m]
         return V, N0
 
-    def skirt_posed(self, j: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray] | None:
-        """The skirt's vertices and normals at joints ``j``, time ``t``; None without a gown."""
+    def skirt_posed(self, j: np.ndarray, t: float, frames: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray] | None:
+        """The skirt's vertices and normals at joints ``j``, time ``t``; None without a gown.
+        ``frames``: the pose's bone frames if known (only the pelvis's is read, which the table
+        does not change)."""
         if self.skirt_F is None:
             return None
-        frames = S.bone_frames(np.asarray(j, np.float64), self.hip_drop)
+        if frames is None:
+            frames = S.bone_frames(np.asarray(j, np.float64), self.hip_drop)
         M = S.skin_matrices(frames[[S.PELVIS]], self.rest_frames[[S.PELVIS]])[0]
         ph = self.clothing.phases
         lo = self.clothing.looseness
@@ -415,8 +423,9 @@ class MeshBody:
 
     def packed(self, j: np.ndarray, t: float) -> PackedScene:
         """The dressed body at joints ``j`` (9, 3), time ``t`` (s), as packed triangles."""
-        V, N = self.posed(j, t)
-        sk = self.skirt_posed(j, t)
+        frames = self.bone_frames(j)
+        V, N = self.posed(j, t, frames)
+        sk = self.skirt_posed(j, t, frames)
         if sk is None or not len(self.skirt_F):
             return pack_triangles(V, N, self.F, self.tri_label, self.tri_mat)
         m = len(self.skirt_F)

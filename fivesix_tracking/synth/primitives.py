@@ -209,6 +209,39 @@ def to_camera(scene: PackedScene, T_cam_world: np.ndarray) -> PackedScene:
     """Express a packed scene in a camera frame. ``T_cam_world`` maps world points to camera."""
     R = T_cam_world[:3, :3]
     t = T_cam_world[:3, 3]
+    k = scene.kind
+    is_tri = k == TRIANGLE
+    tri = np.flatnonzero(is_tri)
+    if len(tri) == 0:
+        return _to_camera_analytic(scene, R, t)
+    # the triangles (the skinned body: nearly all rows) in one numba pass, the few analytic
+    # primitives as before on their own rows
+    g = np.empty_like(scene.geom)
+    bs = np.empty_like(scene.bsphere)
+    _move_triangles_bs(scene.geom, scene.bsphere, tri, np.ascontiguousarray(R), np.ascontiguousarray(t), g, bs)
+    other = np.flatnonzero(~is_tri)
+    if len(other):
+        sub = _to_camera_analytic(PackedScene(k[other], scene.geom[other], scene.bsphere[other], scene.label[other],
+                                              scene.material[other]), R, t)
+        g[other] = sub.geom
+        bs[other] = sub.bsphere
+    return PackedScene(k, g, bs, scene.label, scene.material)
+
+
+@njit(cache=True)
+def _move_triangles_bs(src, src_bs, rows, R, t, dst, dst_bs):
+    """:func:`_move_triangles` into ``dst``, and the rows' bounding spheres into ``dst_bs``."""
+    _move_triangles(src, rows, R, t, dst)
+    for q in range(rows.shape[0]):
+        i = rows[q]
+        x, y, z = src_bs[i, 0], src_bs[i, 1], src_bs[i, 2]
+        for a in range(3):
+            dst_bs[i, a] = R[a, 0] * x + R[a, 1] * y + R[a, 2] * z + t[a]
+        dst_bs[i, 3] = src_bs[i, 3]
+
+
+def _to_camera_analytic(scene: PackedScene, R: np.ndarray, t: np.ndarray) -> PackedScene:
+    """:func:`to_camera` of a scene (any kinds; triangles moved by :func:`_move_triangles`)."""
     g = scene.geom.copy()
     k = scene.kind
     # points: every kind stores a point at 0:3
@@ -228,3 +261,9 @@ def to_camera(scene: PackedScene, T_cam_world: np.ndarray) -> PackedScene:
     bs = scene.bsphere.copy()
     bs[:, 0:3] = scene.bsphere[:, 0:3] @ R.T + t
     return PackedScene(k, g, bs, scene.label, scene.material)
+
+
+def to_camera_reference(scene: PackedScene, T_cam_world: np.ndarray) -> PackedScene:
+    """The former :func:`to_camera` (every row through numpy first): the reference it is
+    tested against."""
+    return _to_camera_analytic(scene, T_cam_world[:3, :3], T_cam_world[:3, 3])

@@ -118,7 +118,7 @@ def measure_depth(z_true: np.ndarray, normals: np.ndarray, albedo: np.ndarray, r
     """
     offset = residual_bias_mm - depth_shift_mm + (depth_shift_mm if bridge_applies_shift else 0.0)
     m = model
-    return _depth_kernel(np.ascontiguousarray(z_true, dtype=np.float64), normals, albedo.astype(np.float64),
+    return _depth_kernel(np.ascontiguousarray(z_true, dtype=np.float64), normals, np.ascontiguousarray(albedo, dtype=np.float64),
                          rays, np.uint64(key), float(offset), m.noise_k_mm, m.sigma_min_mm, m.sigma_max_mm,
                          m.signal_min, m.grazing_cos[0], m.grazing_cos[1], m.flying_jump_m, m.flying_prob,
                          m.min_range_m * 1000.0, m.max_range_m * 1000.0, m.speckle_drop)
@@ -258,12 +258,52 @@ def _smooth_field(key, stream, u, v, cell, W):
 
 
 @njit(cache=True, parallel=True)
+def _smooth_grid(key, stream, cell, H, W):
+    """The per-cell normals of :func:`_smooth_field` (rows H // cell + 2, columns
+    W // cell + 2), drawn once per frame instead of four times per pixel."""
+    nx = W // cell + 2
+    ny = H // cell + 2
+    g = np.empty((ny, nx))
+    for iv in prange(ny):
+        for iu in range(nx):
+            g[iv, iu] = approx_normal(bits(key, iv * nx + iu, stream))
+    return g
+
+
+@njit(cache=True, inline="always")
+def _smooth_lookup(g, u, v, cell):
+    """:func:`_smooth_field` at pixel (u, v) from its grid ``g`` (:func:`_smooth_grid`): the
+    same arithmetic on the same cell values, so the same number bit for bit."""
+    gu = u / cell
+    gv = v / cell
+    iu = int(math.floor(gu))
+    iv = int(math.floor(gv))
+    fu = gu - iu
+    fv = gv - iv
+    a = g[iv, iu]
+    b = g[iv, iu + 1]
+    c = g[iv + 1, iu]
+    d = g[iv + 1, iu + 1]
+    x = (1 - fv) * ((1 - fu) * a + fu * b) + fv * ((1 - fu) * c + fu * d)
+    return x * 1.5
+
+
+@njit(cache=True)
+def smooth_field_at(key, stream, u, v, cell, W):
+    """:func:`_smooth_field` callable from Python (the reference of the grid in tests)."""
+    return _smooth_field(key, stream, u, v, cell, W)
+
+
+@njit(cache=True, parallel=True)
 def _effects_kernel(z, normals, alb, z2, alb2, key, lateral_sd, jump_m, blur_on, blur_reject,
                     r4, corner_mm, wig_mm, wig_lut, interf_mm, band_phase, mp, mp_on,
                     out_z, out_n, out_a):
     """Lateral edge noise, ToF motion blur and the systematic errors (mm: wiggling, corners,
     interference bands, multipath map ``mp``) on the first-hit buffers."""
     H, W = z.shape
+    # the lateral displacement's smooth fields (streams 5 and 6), their cells drawn once
+    g5 = _smooth_grid(key, 5, 4, H, W) if lateral_sd > 0.0 else np.zeros((1, 1))
+    g6 = _smooth_grid(key, 6, 4, H, W) if lateral_sd > 0.0 else np.zeros((1, 1))
     for v in prange(H):
         for u in range(W):
             i = v * W + u
@@ -280,8 +320,8 @@ def _effects_kernel(z, normals, alb, z2, alb2, key, lateral_sd, jump_m, blur_on,
                         edge = True
                         break
                 if edge:
-                    fu = lateral_sd * _smooth_field(key, 5, u, v, 4, W)
-                    fv = lateral_sd * _smooth_field(key, 6, u, v, 4, W)
+                    fu = lateral_sd * _smooth_lookup(g5, u, v, 4)
+                    fv = lateral_sd * _smooth_lookup(g6, u, v, 4)
                     us = np.int64(min(max(math.floor(u + fu + 0.5), 0), W - 1))
                     vs = np.int64(min(max(math.floor(v + fv + 0.5), 0), H - 1))
             za = z[vs, us]
@@ -394,7 +434,7 @@ def multipath_bias_mm(z: np.ndarray, normals: np.ndarray, albedo: np.ndarray, ra
     H, W = z.shape
     v0, v1, u0, u1 = (0, H, 0, W) if region is None else region
     f = np.zeros((H, W))
-    _multipath_kernel(np.ascontiguousarray(z, dtype=np.float64), normals, albedo.astype(np.float64), rays,
+    _multipath_kernel(np.ascontiguousarray(z, dtype=np.float64), normals, np.ascontiguousarray(albedo, dtype=np.float64), rays,
                       float(range_m), int(step), _RING, int(v0), int(v1), int(u0), int(u1), f)
     out = np.minimum(f * (amplitude_mm / MULTIPATH_NORM), 2.0 * amplitude_mm)
     if region is not None:
@@ -521,10 +561,10 @@ def measure_depth_realistic(z: np.ndarray, normals: np.ndarray, albedo: np.ndarr
     """
     H, W = z.shape
     zi = np.ascontiguousarray(z, dtype=np.float64)
-    a = albedo.astype(np.float64)
+    a = np.ascontiguousarray(albedo, dtype=np.float64)
     blur = z_late is not None
     z2 = np.ascontiguousarray(z_late, dtype=np.float64) if blur else np.zeros((1, 1))
-    a2 = albedo_late.astype(np.float64) if blur else np.zeros((1, 1))
+    a2 = np.ascontiguousarray(albedo_late, dtype=np.float64) if blur else np.zeros((1, 1))
     oz = np.empty((H, W))
     on = np.empty((H, W, 3), dtype=normals.dtype)
     oa = np.empty((H, W))

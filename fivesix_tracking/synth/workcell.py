@@ -150,14 +150,21 @@ class Workcell:
         self._views = [self._make_view(c, clk, r) for c, clk in zip(self.rig, self.clocks)]
         self._setup_effects()
         #: accumulated seconds per rendering stage (for bench/), the whole frames' seconds, and
-        #: the frames they cover
+        #: the frames they cover; ``substage_s`` splits the realism stages (keys "stage.part",
+        #: their seconds also counted in the stage)
         self.stage_s: dict[str, float] = defaultdict(float)
+        self.substage_s: dict[str, float] = defaultdict(float)
         self.render_s = 0.0
         self.frames_rendered = 0
 
     def _tick(self, stage: str, t0: float) -> float:
         t1 = time.perf_counter()
         self.stage_s[stage] += t1 - t0
+        return t1
+
+    def _sub(self, part: str, t0: float) -> float:
+        t1 = time.perf_counter()
+        self.substage_s[part] += t1 - t0
         return t1
 
     # -- the realism effects (synth.realism; none at clean) ---------------------------------
@@ -197,10 +204,13 @@ class Workcell:
         R, e, intr = self.realism, view.effects, view.cam.intrinsics
         alb = albedo[hd.prim]
         z_late = alb_late = None
+        t0 = time.perf_counter()
         if R.blur_window_s > 0:  # the end of the nine raw captures' window
             dyn_l = self._dynamic(t + R.blur_window_s, tools)
+            t0 = self._sub("depth_model.blur_scene", t0)
             hl = self._render(view.static_depth, dyn_l, view.T_cam_world, intr.K)
             z_late, alb_late = hl.depth, self._per_prim(dyn_l)[1][hl.prim]
+            t0 = self._sub("depth_model.blur_raycast", t0)
         mp = None
         if R.multipath_mm > 0:  # recomputed only around the people (tools and robot: the static map's)
             dyn = (labels >= L.PERSON_MIN) & (labels <= L.PERSON_MAX) | (labels == OTHER_PERSON)
@@ -212,11 +222,12 @@ class Workcell:
                 region = (max(rows[0] - m, 0), min(rows[-1] + 1 + m, H), max(cols[0] - m, 0), min(cols[-1] + 1 + m, W))
                 mp = multipath_bias_mm(hd.depth, hd.normal, alb, view.rays, R.multipath_mm, R.multipath_range_m,
                                        region=region, base=e.static_multipath)
+        t0 = self._sub("depth_model.multipath", t0)
         holes, interf = 0.0, 0.0
         if in_spell(t, e.interference):
             interf = interference_amplitude_mm(t, 1.0, e.beat_hz, e.beat_phase, R.interference_mm)
             holes = R.interference_holes
-        return measure_depth_realistic(
+        out = measure_depth_realistic(
             hd.depth, hd.normal, alb, view.rays, make_key(self.seq.seed, i, cam_index, 0),
             make_key(self.seq.seed, i, cam_index, 2), r4=e.r4, corner_mm=e.corner_mm, wiggle_mm=R.wiggle_mm,
             wiggle_period_m=R.wiggle_period_m, wiggle_phase=e.wiggle_phase, interference_mm=interf,
@@ -225,6 +236,8 @@ class Workcell:
             bilateral_range_mm=R.bilateral_range_mm, holes=holes, residual_bias_mm=view.residual_bias_mm,
             depth_shift_mm=view.cam.calib.depth_shift_mm, bridge_applies_shift=self.bridge_applies_shift,
             model=self.depth_model)
+        self._sub("depth_model.sensor", t0)
+        return out
 
     def _colour_realistic(self, view: _View, cam_index: int, i: int, hc: Hits, dyn_c: PackedScene) -> np.ndarray:
         """The colour camera's image with the realism level's colour effects (before registration)."""
@@ -232,19 +245,23 @@ class Workcell:
         _, _, colours = self._per_prim(dyn_c)
         key = make_key(self.seq.seed, i, cam_index, 1)
         R_wc = invert(view.T_colour_world)
+        t0 = time.perf_counter()
         if R.shadows or R.highlights:
             shadow_z = None
             if R.shadows:
                 sc = to_camera(dyn_c, lamp_camera(R.lamp_world))
                 shadow_z = raycast(sc, LAMP_F, LAMP_F, 0.5 * LAMP_SIZE, 0.5 * LAMP_SIZE, LAMP_SIZE, LAMP_SIZE).depth
+                t0 = self._sub("colour_model.shadow_map", t0)
             mats = np.concatenate([self.static.material, dyn_c.material])
             spec = self._specular[mats] if R.highlights else np.zeros((len(mats), 2))
             img = shade_lamp(hc.prim, hc.depth, hc.normal, colours, spec, view.colour_K, R_wc, view.lighting, key,
                              R.lamp_world, shadow_z, R.shadow_ambient)
         else:
             img = shade(hc.prim, hc.normal, colours, R_wc[:3, :3], view.lighting, key)
+        t0 = self._sub("colour_model.shade", t0)
         if R.jpeg_quality:
             img = mjpeg(img, R.jpeg_quality)
+            self._sub("colour_model.jpeg", t0)
         return img
 
     # -- per-camera constants -------------------------------------------------------------
