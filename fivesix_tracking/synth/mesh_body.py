@@ -376,8 +376,7 @@ class MeshBody:
         if frames is None:
             frames = self.bone_frames(j)
         mats = S.skin_matrices(frames, self.rest_frames)
-        V = S.skin(self.dressed, self.W, mats)
-        N0 = S.skin_normals(self.dressed_normals, self.W, mats)
+        V, N0 = S.skin_with_normals(self.dressed, self.dressed_normals, self.W, mats)
         c = self.clothing
         if c.gown and np.any(self.sleeve):
             m = self.sleeve

@@ -221,7 +221,7 @@ def _sphere_rect(x, y, z, r, fx, fy, cx, cy, W, H, out):
     out[3] = max(out[3], max(0, min(H, int(math.ceil(vmax)) + 1)))
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def _rects(kind, geom, bsphere, fx, fy, cx, cy, W, H):
     """Conservative pixel rectangle [u0, u1) x [v0, v1) of each primitive (empty: u0 >= u1).
 
@@ -230,7 +230,7 @@ def _rects(kind, geom, bsphere, fx, fy, cx, cy, W, H):
     """
     n = bsphere.shape[0]
     out = np.zeros((n, 4), dtype=np.int64)
-    for i in range(n):
+    for i in prange(n):
         out[i, 0] = W
         out[i, 1] = 0
         out[i, 2] = H
@@ -521,3 +521,60 @@ def raycast_into(hits: Hits, scene_cam: PackedScene, fx: float, fy: float, cx: f
 def raycast(scene_cam: PackedScene, fx, fy, cx, cy, width: int, height: int) -> Hits:
     """Cast ``scene_cam`` (in the camera frame) into fresh buffers of ``height`` x ``width``."""
     return raycast_into(Hits(height, width), scene_cam, fx, fy, cx, cy)
+
+
+@njit(cache=True, parallel=True)
+def _hit_attributes(prim, depth, labs, albedo, want_true):
+    """Per pixel: ``labs[prim]``, ``albedo[prim]`` (index -1: the last entry, as numpy's
+    indexing) and, if ``want_true``, the true depth in mm (16UC1, 0 = nothing hit)."""
+    H, W = prim.shape
+    n = labs.shape[0]
+    lab = np.empty((H, W), dtype=labs.dtype)
+    alb = np.empty((H, W), dtype=albedo.dtype)
+    true_mm = np.empty((H, W) if want_true else (1, 1), dtype=np.uint16)
+    for v in prange(H):
+        for u in range(W):
+            p = prim[v, u]
+            if p < 0:
+                p += n
+            lab[v, u] = labs[p]
+            alb[v, u] = albedo[p]
+            if want_true:
+                z = depth[v, u]
+                true_mm[v, u] = np.uint16(np.rint(min(z * 1000.0, 65535.0))) if np.isfinite(z) else 0
+    return lab, alb, true_mm
+
+
+def hit_attributes(hits: Hits, labs: np.ndarray, albedo: np.ndarray, want_true: bool = True):
+    """(labels, albedo, true depth mm) images of ``hits``: ``labs[hits.prim]`` and
+    ``albedo[hits.prim]`` (per-primitive arrays with one trailing entry for "nothing hit",
+    which index -1 picks), and ``rint(min(depth * 1000, 65535))`` as uint16, 0 where nothing was
+    hit (None unless ``want_true``). One parallel pass for what numpy does in five."""
+    lab, alb, true_mm = _hit_attributes(hits.prim, hits.depth, np.ascontiguousarray(labs),
+                                        np.ascontiguousarray(albedo, dtype=np.float64), want_true)
+    return lab, alb, (true_mm if want_true else None)
+
+
+@njit(cache=True)
+def _label_box(labels, lo, hi, other):
+    """Bounding rows and columns (v0, v1, u0, u1; v0 = -1 when none) of labels in [lo, hi] or
+    equal to ``other``."""
+    H, W = labels.shape
+    v0, v1, u0, u1 = -1, -1, W, -1
+    for v in range(H):
+        for u in range(W):
+            x = labels[v, u]
+            if (x >= lo and x <= hi) or x == other:
+                if v0 < 0:
+                    v0 = v
+                v1 = v
+                u0 = min(u0, u)
+                u1 = max(u1, u)
+    return v0, v1 + 1, u0, u1 + 1
+
+
+def label_box(labels: np.ndarray, lo: int, hi: int, other: int) -> tuple[int, int, int, int] | None:
+    """The pixel box [v0, v1) x [u0, u1) holding every label in [lo, hi] or equal to ``other``,
+    None if there is none."""
+    v0, v1, u0, u1 = _label_box(labels, int(lo), int(hi), int(other))
+    return None if v0 < 0 else (int(v0), int(v1), int(u0), int(u1))

@@ -436,12 +436,11 @@ def multipath_bias_mm(z: np.ndarray, normals: np.ndarray, albedo: np.ndarray, ra
     f = np.zeros((H, W))
     _multipath_kernel(np.ascontiguousarray(z, dtype=np.float64), normals, np.ascontiguousarray(albedo, dtype=np.float64), rays,
                       float(range_m), int(step), _RING, int(v0), int(v1), int(u0), int(u1), f)
-    out = np.minimum(f * (amplitude_mm / MULTIPATH_NORM), 2.0 * amplitude_mm)
-    if region is not None:
+    if region is not None:  # the scaling only where computed (elementwise: the same numbers)
         full = np.zeros((H, W)) if base is None else base.copy()
-        full[v0:v1, u0:u1] = out[v0:v1, u0:u1]
+        full[v0:v1, u0:u1] = np.minimum(f[v0:v1, u0:u1] * (amplitude_mm / MULTIPATH_NORM), 2.0 * amplitude_mm)
         return full
-    return out
+    return np.minimum(f * (amplitude_mm / MULTIPATH_NORM), 2.0 * amplitude_mm)
 
 
 def corner_r4(intr: Intrinsics) -> np.ndarray:

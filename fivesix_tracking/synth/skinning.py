@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from ..joints import CHEST, HEAD, L_ELBOW, L_SHOULDER, L_WRIST, NECK, R_ELBOW, R_SHOULDER, R_WRIST
 
@@ -168,3 +168,53 @@ def _lbs(v, w, mats, translate):
         for r in range(3):
             out[i, r] = M[r, 0] * v[i, 0] + M[r, 1] * v[i, 1] + M[r, 2] * v[i, 2] + (M[r, 3] if translate else 0.0)
     return out
+
+
+def skin_with_normals(vertices: np.ndarray, normals: np.ndarray, weights: np.ndarray,
+                      mats: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`skin` and :func:`skin_normals` in one parallel pass (each vertex's blended matrix
+    formed once): the same numbers bit for bit. Raises ``ValueError`` on mismatched shapes."""
+    v = np.ascontiguousarray(vertices, dtype=np.float64)
+    n = np.ascontiguousarray(normals, dtype=np.float64)
+    w = np.ascontiguousarray(weights, dtype=np.float64)
+    if v.ndim != 2 or v.shape[1] != 3 or n.shape != v.shape or w.shape != (len(v), len(mats)):
+        raise ValueError(f"skin_with_normals: vertices {v.shape}, normals {n.shape}, weights {w.shape}, "
+                         f"{len(mats)} bones do not match")
+    V, N = _lbs2(v, n, w, np.ascontiguousarray(mats, dtype=np.float64))
+    return V, N / np.maximum(np.sqrt(np.sum(N * N, axis=1, keepdims=True)), 1e-12)
+
+
+@njit(cache=True, parallel=True)
+def _lbs2(v, nrm, w, mats):
+    """:func:`_lbs` of the vertices (with translation) and of the normals (without) at once."""
+    n = v.shape[0]
+    nb = mats.shape[0]
+    out_v = np.zeros((n, 3))
+    out_n = np.zeros((n, 3))
+    for i in prange(n):
+        # the blended 3x4, summed over the bones in order as _lbs does
+        m00 = m01 = m02 = m03 = m10 = m11 = m12 = m13 = m20 = m21 = m22 = m23 = 0.0
+        for b in range(nb):
+            wb = w[i, b]
+            if wb != 0.0:
+                m00 += wb * mats[b, 0, 0]
+                m01 += wb * mats[b, 0, 1]
+                m02 += wb * mats[b, 0, 2]
+                m03 += wb * mats[b, 0, 3]
+                m10 += wb * mats[b, 1, 0]
+                m11 += wb * mats[b, 1, 1]
+                m12 += wb * mats[b, 1, 2]
+                m13 += wb * mats[b, 1, 3]
+                m20 += wb * mats[b, 2, 0]
+                m21 += wb * mats[b, 2, 1]
+                m22 += wb * mats[b, 2, 2]
+                m23 += wb * mats[b, 2, 3]
+        x, y, z = v[i, 0], v[i, 1], v[i, 2]
+        out_v[i, 0] = m00 * x + m01 * y + m02 * z + m03
+        out_v[i, 1] = m10 * x + m11 * y + m12 * z + m13
+        out_v[i, 2] = m20 * x + m21 * y + m22 * z + m23
+        x, y, z = nrm[i, 0], nrm[i, 1], nrm[i, 2]
+        out_n[i, 0] = m00 * x + m01 * y + m02 * z + 0.0
+        out_n[i, 1] = m10 * x + m11 * y + m12 * z + 0.0
+        out_n[i, 2] = m20 * x + m21 * y + m22 * z + 0.0
+    return out_v, out_n

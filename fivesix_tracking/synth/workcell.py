@@ -25,7 +25,7 @@ from .clutter import OTHER_PERSON, drape_primitives, make_nurse, nurse_primitive
 from .materials import palette, specular
 from .mesh_body import MeshBody
 from .primitives import PackedScene, pack, to_camera
-from .raycast import Hits, raycast, raycast_into
+from .raycast import Hits, hit_attributes, label_box, raycast, raycast_into
 from .rig import SimCamera, default_rig, perturbed_extrinsics
 from .scene import initial_tools, robot_primitives, static_primitives, step_tools, tool_primitives
 from .noise import make_key
@@ -198,28 +198,28 @@ class Workcell:
                 r4=corner_r4(view.cam.intrinsics) if R.corner_mm[1] > 0 else None, static_multipath=mp)
         self._specular = specular(len(self.colours))
 
-    def _measure_realistic(self, view: _View, cam_index: int, i: int, hd: Hits, albedo: np.ndarray, t: float,
+    def _measure_realistic(self, view: _View, cam_index: int, i: int, hd: Hits, alb: np.ndarray, t: float,
                            tools, labels: np.ndarray) -> np.ndarray:
-        """The depth image with the realism level's depth effects (sensor.measure_depth_realistic)."""
+        """The depth image with the realism level's depth effects (sensor.measure_depth_realistic);
+        ``alb`` and ``labels`` are the per-pixel IR albedo and labels of ``hd``."""
         R, e, intr = self.realism, view.effects, view.cam.intrinsics
-        alb = albedo[hd.prim]
         z_late = alb_late = None
         t0 = time.perf_counter()
         if R.blur_window_s > 0:  # the end of the nine raw captures' window
             dyn_l = self._dynamic(t + R.blur_window_s, tools)
             t0 = self._sub("depth_model.blur_scene", t0)
             hl = self._render(view.static_depth, dyn_l, view.T_cam_world, intr.K)
-            z_late, alb_late = hl.depth, self._per_prim(dyn_l)[1][hl.prim]
+            labs_l, albedo_l, _ = self._per_prim(dyn_l)
+            z_late, alb_late = hl.depth, hit_attributes(hl, labs_l, albedo_l, want_true=False)[1]
             t0 = self._sub("depth_model.blur_raycast", t0)
         mp = None
         if R.multipath_mm > 0:  # recomputed only around the people (tools and robot: the static map's)
-            dyn = (labels >= L.PERSON_MIN) & (labels <= L.PERSON_MAX) | (labels == OTHER_PERSON)
-            rows, cols = np.flatnonzero(dyn.any(axis=1)), np.flatnonzero(dyn.any(axis=0))
+            box = label_box(labels, L.PERSON_MIN, L.PERSON_MAX, OTHER_PERSON)
             mp = e.static_multipath
-            if len(rows):
+            if box is not None:
                 m = MULTIPATH_REACH + 4
                 H, W = hd.depth.shape
-                region = (max(rows[0] - m, 0), min(rows[-1] + 1 + m, H), max(cols[0] - m, 0), min(cols[-1] + 1 + m, W))
+                region = (max(box[0] - m, 0), min(box[1] + m, H), max(box[2] - m, 0), min(box[3] + m, W))
                 mp = multipath_bias_mm(hd.depth, hd.normal, alb, view.rays, R.multipath_mm, R.multipath_range_m,
                                        region=region, base=e.static_multipath)
         t0 = self._sub("depth_model.multipath", t0)
@@ -315,11 +315,12 @@ class Workcell:
         hd = self._render(view.static_depth, dyn_d, view.T_cam_world, intr.K)
         t0 = self._tick("raycast", t0)
         labs, albedo, _ = self._per_prim(dyn_d)
-        labels = labs[hd.prim]  # index -1 picks the trailing NONE / 0.0
+        # index -1 picks the trailing NONE / 0.0
+        labels, alb, true_mm = hit_attributes(hd, labs, albedo)
         if R.any_depth_effect:
-            depth = self._measure_realistic(view, cam_index, i, hd, albedo, ft.t_depth, tools, labels)
+            depth = self._measure_realistic(view, cam_index, i, hd, alb, ft.t_depth, tools, labels)
         else:
-            depth = measure_depth(hd.depth, hd.normal, albedo[hd.prim], view.rays,
+            depth = measure_depth(hd.depth, hd.normal, alb, view.rays,
                                   make_key(self.seq.seed, i, cam_index, 0),
                                   residual_bias_mm=view.residual_bias_mm,
                                   depth_shift_mm=view.cam.calib.depth_shift_mm,
@@ -344,9 +345,8 @@ class Workcell:
             K_reg = view.colour_K
         colour = register_colour(depth, intr, colour_img, hc.depth, K_reg, cal.color_R, cal.color_t)
         self._tick("colour_model", t0)
-        true_mm = np.where(np.isfinite(hd.depth), np.minimum(hd.depth * 1000.0, 65535.0), 0.0)
         frame = CameraFrame(view.cam.name, intr, depth, colour, labels, ft.depth, ft.colour, ft.points,
-                            np.rint(true_mm).astype(np.uint16), capture_t=float(ft.t_depth))
+                            true_mm, capture_t=float(ft.t_depth))
         return frame, ft
 
     def _tools_at(self, i: int, r: np.random.Generator):
