@@ -1,6 +1,7 @@
 """Render-time benchmark of the synthetic workcell: prints JSON.
 
     .venv/bin/python bench/render_bench.py [--frames N] [--subject S --action A] [--body B] [--size] [--realism L]
+                                           [--camera-workers K]
 
 Reports ms per four-camera frame (total and per stage) after a warm-up frame (numba compile),
 and with --size the bag bytes per frame with and without points (one short sequence written to
@@ -32,6 +33,8 @@ def main() -> None:
     ap.add_argument("--size", action="store_true")
     ap.add_argument("--body", choices=("capsules", "mesh"), default=None, help="default: the dataset's")
     ap.add_argument("--realism", help="synth.realism level (default: realism.DEFAULT_REALISM)")
+    ap.add_argument("--camera-workers", type=int, default=None,
+                    help="cameras rendered at once (Workcell.camera_workers; default: one per numba thread)")
     a = ap.parse_args()
 
     def seq(n):
@@ -39,7 +42,7 @@ def main() -> None:
         s.realism = a.realism
         return s if a.body is None else dataclasses.replace(s, body=a.body)
 
-    wc = Workcell(seq(a.frames + 1))
+    wc = Workcell(seq(a.frames + 1), camera_workers=a.camera_workers)
     it = wc.frames()
     next(it)  # warm-up: numba compile / cache load
     wc.stage_s.clear()
@@ -61,6 +64,7 @@ def main() -> None:
         "stage_ms_per_frame": {k: round(1000 * v / n, 1) for k, v in sorted(wc.stage_s.items())},
         "substage_ms_per_frame": {k: round(1000 * v / n, 1) for k, v in sorted(wc.substage_s.items())},
         "numba_threads": numba.get_num_threads(),
+        "camera_workers": wc.camera_workers,
         "target_ms_per_frame": 150,
         "load_average_1min": round(os.getloadavg()[0], 2),
     }

@@ -158,7 +158,7 @@ def pack_triangles(vertices: np.ndarray, normals: np.ndarray, triangles: np.ndar
     return PackedScene(kind, g, bs, np.asarray(label, np.uint8), np.asarray(material, np.int32))
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _move_triangles(src, rows, R, t, dst):
     """Rows ``rows`` of ``dst``: the triangles of ``src`` rotated by R and moved by t (normals
     rotated only)."""
@@ -171,7 +171,7 @@ def _move_triangles(src, rows, R, t, dst):
                 dst[i, o + a] = R[a, 0] * x + R[a, 1] * y + R[a, 2] * z + (t[a] if k < 3 else 0.0)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _gather_triangles(V, N, F):
     """Geom rows (m, GEOM_SIZE) and bounding spheres (m, 4) of triangles ``F`` (one pass)."""
     m = F.shape[0]
@@ -228,7 +228,7 @@ def to_camera(scene: PackedScene, T_cam_world: np.ndarray) -> PackedScene:
     return PackedScene(k, g, bs, scene.label, scene.material)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _move_triangles_bs(src, src_bs, rows, R, t, dst, dst_bs):
     """:func:`_move_triangles` into ``dst``, and the rows' bounding spheres into ``dst_bs``."""
     for q in prange(rows.shape[0]):

@@ -24,6 +24,10 @@ from .primitives import BOX, CAPSULE, ELLIPSOID, PLANE, SPHERE, TRIANGLE, Packed
 NEAR = 0.05
 INF = np.inf
 TILE = 16  # pixels per side of a grid tile for triangles
+#: relative rounding bound of an edge weight (its three terms' magnitudes; double precision
+#: gives about 3e-16) and the extra pixels of a triangle row's span (:func:`_cast_tiles`)
+SPAN_EPS = 1e-14
+SPAN_PX = 1e-3
 
 
 @njit(cache=True, inline="always")
@@ -44,7 +48,7 @@ def _sphere_t(dx, dy, dz, cx, cy, cz, r):
     return INF
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _hit(kind, g, dx, dy, dz, out_n):
     """Ray parameter of the first hit (INF if none); writes the unit normal into out_n."""
     if kind == SPHERE:
@@ -179,7 +183,7 @@ def _hit(kind, g, dx, dy, dz, out_n):
     return INF
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _box_exit_normal(g, ox, oy, oz, lx, ly, lz, t, out_n):
     px = (ox + t * lx) / g[12]
     py = (oy + t * ly) / g[13]
@@ -199,7 +203,7 @@ def _box_exit_normal(g, ox, oy, oz, lx, ly, lz, t, out_n):
     return t
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _sphere_rect(x, y, z, r, fx, fy, cx, cy, W, H, out):
     """Union ``out`` (u0, u1, v0, v1) with the conservative pixel rectangle of a sphere."""
     if not np.isfinite(r) or z - r <= NEAR:
@@ -221,7 +225,7 @@ def _sphere_rect(x, y, z, r, fx, fy, cx, cy, W, H, out):
     out[3] = max(out[3], max(0, min(H, int(math.ceil(vmax)) + 1)))
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True)
 def _rects(kind, geom, bsphere, fx, fy, cx, cy, W, H):
     """Conservative pixel rectangle [u0, u1) x [v0, v1) of each primitive (empty: u0 >= u1).
 
@@ -230,7 +234,7 @@ def _rects(kind, geom, bsphere, fx, fy, cx, cy, W, H):
     """
     n = bsphere.shape[0]
     out = np.zeros((n, 4), dtype=np.int64)
-    for i in prange(n):
+    for i in range(n):
         out[i, 0] = W
         out[i, 1] = 0
         out[i, 2] = H
@@ -247,7 +251,7 @@ def _rects(kind, geom, bsphere, fx, fy, cx, cy, W, H):
     return out
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _cast(kind, geom, rects, ids, fx, fy, cx, cy, depth, prim, normal, offset):
     """First hits of the analytic primitives ``ids`` (rows of ``kind``/``geom``/``rects``)."""
     H = depth.shape[0]
@@ -272,7 +276,7 @@ def _cast(kind, geom, rects, ids, fx, fy, cx, cy, depth, prim, normal, offset):
                     normal[v, u, 2] = nbuf[2]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _triangle_rect(g, fx, fy, cx, cy, W, H, out):
     """Pixel rectangle [u0, u1) x [v0, v1) of a triangle's projection (one pixel of margin);
     the whole image when it crosses the near plane, empty when it lies behind it."""
@@ -301,7 +305,7 @@ def _triangle_rect(g, fx, fy, cx, cy, W, H, out):
     out[3] = max(0, min(H, int(math.ceil(vmax)) + 1))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _tri_setup(geom, ids):
     """Per triangle ``ids[q]``: the edge planes through the optical centre (b x c, c x a, a x b)
     and det[a, b, c]. For a ray d from the origin the barycentric weights are proportional to
@@ -363,7 +367,7 @@ def _tri_normal(g, bu, bv, dx, dy, normal, v, u):
     normal[v, u, 2] = nz / nn
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _bin_tiles(rects, ids, W, H, tile):
     """CSR lists of the triangles per image tile: (starts (n_tiles + 1,), items), items being
     positions q in ``ids`` (ascending within a tile, as the brute force visits them)."""
@@ -392,11 +396,19 @@ def _bin_tiles(rects, ids, W, H, tile):
     return starts, items
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _cast_tiles(geom, ids, setup, rects, starts, items, tiles, tile, fx, fy, cx, cy, depth, prim, normal, offset):
-    """First hits of the binned triangles, one tile of ``tiles`` per thread."""
+    """First hits of the binned triangles, one tile of ``tiles`` per thread.
+
+    Each row of a triangle is tested only over its span: the pixels where all three edge
+    weights can have det's sign. The span is bounded twice: one pixel wider than the span's
+    floating-point ends (:func:`_cast_tiles_wide`, the former kernel), and no wider than where
+    a weight's rounding error (at most ``SPAN_EPS`` times the sum of its terms' magnitudes)
+    could still flip its sign, plus ``SPAN_PX`` pixels; the pixels between the two fail the full
+    test, so the first hits are the same and fewer pixels are tested."""
     H, W = depth.shape
     ntx = (W + tile - 1) // tile
+    dxm = max(cx, W - cx) / fx + 1.0  # bound of |dx| over the image
     for j in prange(tiles.shape[0]):
         k = tiles[j]
         tu0 = (k % ntx) * tile
@@ -411,7 +423,67 @@ def _cast_tiles(geom, ids, setup, rects, starts, items, tiles, tile, fx, fy, cx,
             for v in range(max(tv0, rects[i, 2]), min(tv1, rects[i, 3])):
                 dy = (v - cy) / fy
                 # the row's span where all three weights can have that sign (each is linear in
-                # dx), one pixel wider for rounding: the full test below decides every pixel
+                # dx): [lo, hi] as computed, [los, his] with the rounding bound around it
+                lo = -INF
+                hi = INF
+                los = -INF
+                his = INF
+                for e in range(3):
+                    a = sgn * s[3 * e]
+                    b = sgn * (s[3 * e + 1] * dy + s[3 * e + 2])
+                    err = SPAN_EPS * (abs(s[3 * e]) * dxm + abs(s[3 * e + 1] * dy) + abs(s[3 * e + 2]))
+                    if a > 0.0:
+                        x = -b / a
+                        lo = max(lo, x)
+                        los = max(los, x - SPAN_EPS * abs(x) - err / a)
+                    elif a < 0.0:
+                        x = -b / a
+                        hi = min(hi, x)
+                        his = min(his, x + SPAN_EPS * abs(x) - err / a)
+                    elif b < 0.0:
+                        hi = -INF
+                        his = -INF
+                if lo > hi:
+                    continue
+                u0 = max(tu0, rects[i, 0])
+                u1 = min(tu1, rects[i, 1])
+                if lo > -INF:
+                    u0 = max(u0, int(math.floor(lo * fx + cx)) - 1)
+                if hi < INF:
+                    u1 = min(u1, int(math.ceil(hi * fx + cx)) + 2)
+                if los > -INF:
+                    u0 = max(u0, int(math.ceil(los * fx + cx - SPAN_PX)))
+                if his < INF:
+                    u1 = min(u1, int(math.floor(his * fx + cx + SPAN_PX)) + 1)
+                for u in range(u0, u1):
+                    dx = (u - cx) / fx
+                    t, bu, bv = _tri_t(s, dx, dy)
+                    if t < depth[v, u]:
+                        depth[v, u] = t
+                        prim[v, u] = i + offset
+                        _tri_normal(geom[i], bu, bv, dx, dy, normal, v, u)
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def _cast_tiles_wide(geom, ids, setup, rects, starts, items, tiles, tile, fx, fy, cx, cy, depth, prim, normal,
+                     offset):
+    """The former :func:`_cast_tiles`: each row's span one pixel wider than its computed ends
+    (tests only: the tight spans are tested against it)."""
+    H, W = depth.shape
+    ntx = (W + tile - 1) // tile
+    for j in prange(tiles.shape[0]):
+        k = tiles[j]
+        tu0 = (k % ntx) * tile
+        tv0 = (k // ntx) * tile
+        tu1 = min(W, tu0 + tile)
+        tv1 = min(H, tv0 + tile)
+        for p in range(starts[k], starts[k + 1]):
+            q = items[p]
+            i = ids[q]
+            s = setup[q]
+            sgn = 1.0 if s[9] >= 0.0 else -1.0
+            for v in range(max(tv0, rects[i, 2]), min(tv1, rects[i, 3])):
+                dy = (v - cy) / fy
                 lo = -INF
                 hi = INF
                 for e in range(3):
@@ -440,7 +512,7 @@ def _cast_tiles(geom, ids, setup, rects, starts, items, tiles, tile, fx, fy, cx,
                         _tri_normal(geom[i], bu, bv, dx, dy, normal, v, u)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _cast_brute(geom, ids, fx, fy, cx, cy, depth, prim, normal, offset):
     """Reference for the tile grid: every triangle ``ids`` against every pixel (tests only)."""
     H, W = depth.shape
@@ -523,7 +595,7 @@ def raycast(scene_cam: PackedScene, fx, fy, cx, cy, width: int, height: int) -> 
     return raycast_into(Hits(height, width), scene_cam, fx, fy, cx, cy)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _hit_attributes(prim, depth, labs, albedo, want_true):
     """Per pixel: ``labs[prim]``, ``albedo[prim]`` (index -1: the last entry, as numpy's
     indexing) and, if ``want_true``, the true depth in mm (16UC1, 0 = nothing hit)."""
@@ -555,7 +627,7 @@ def hit_attributes(hits: Hits, labs: np.ndarray, albedo: np.ndarray, want_true: 
     return lab, alb, (true_mm if want_true else None)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _label_box(labels, lo, hi, other):
     """Bounding rows and columns (v0, v1, u0, u1; v0 = -1 when none) of labels in [lo, hi] or
     equal to ``other``."""

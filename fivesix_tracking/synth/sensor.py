@@ -55,7 +55,7 @@ def noise_sigma_mm(signal, m: DepthModel = DepthModel()):
 
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _depth_kernel(z_true, normals, albedo, rays, key, offset_mm, k_mm, smin_mm, smax_mm, sig_min,
                   graze_lo, graze_hi, jump_m, fly_p, rmin_mm, rmax_mm, speckle):
     H, W = z_true.shape
@@ -145,7 +145,7 @@ class Lighting:
         )
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _shade_kernel(prim, normals, colours_of_prim, R_wc, ldir, wb, exposure, ambient, noise_sd, key):
     H, W = prim.shape
     out = np.zeros((H, W, 3), dtype=np.uint8)
@@ -181,7 +181,7 @@ def shade(prim: np.ndarray, normals_cam: np.ndarray, colours_of_prim: np.ndarray
                          light.noise, np.uint64(key))
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _register_kernel(depth_mm, fx, fy, cx, cy, colour_img, colour_z, K, R, t, tol):
     H, W = depth_mm.shape
     h, w = colour_z.shape
@@ -257,7 +257,7 @@ def _smooth_field(key, stream, u, v, cell, W):
     return x * 1.5  # E[(bilinear weights)^2] = 4/9 over a cell
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _smooth_grid(key, stream, cell, H, W):
     """The per-cell normals of :func:`_smooth_field` (rows H // cell + 2, columns
     W // cell + 2), drawn once per frame instead of four times per pixel."""
@@ -288,13 +288,13 @@ def _smooth_lookup(g, u, v, cell):
     return x * 1.5
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def smooth_field_at(key, stream, u, v, cell, W):
     """:func:`_smooth_field` callable from Python (the reference of the grid in tests)."""
     return _smooth_field(key, stream, u, v, cell, W)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _effects_kernel(z, normals, alb, z2, alb2, key, lateral_sd, jump_m, blur_on, blur_reject,
                     r4, corner_mm, wig_mm, wig_lut, interf_mm, band_phase, mp, mp_on,
                     out_z, out_n, out_a):
@@ -366,7 +366,7 @@ def _ring_offsets() -> np.ndarray:
 _RING = _ring_offsets()
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _multipath_kernel(z, normals, alb, rays, range_m, step, ring, v0, v1, u0, u1, out):
     """Mean one-bounce form factor at every ``step``-th pixel of the region [v0, v1) x [u0, u1)
     from ring samples (see :func:`multipath_bias_mm`), written to the step x step block around it."""
@@ -485,7 +485,7 @@ def _bil_w(n, di, lut, nl, w_s):
     return lut[diff] * w_s
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _bilateral_kernel(depth, lut, key, holes, out):
     """libfreenect2-style 3x3 bilateral filter on a 16UC1 image (zeros ignored, kept zero; spatial
     weights exp(-r^2 / 2), range weights ``lut`` by integer mm difference), then clumped
@@ -602,7 +602,7 @@ def lamp_camera(lamp_world) -> np.ndarray:
     return T
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _shade_lamp_kernel(prim, depth, normals, colours_of_prim, spec_of_prim, K, T_wc, lamp, shadow_z, T_lw,
                        lamp_f, shadow_ambient, shadows_on, wb, exposure, ambient, noise_sd, key):
     H, W = prim.shape

@@ -150,7 +150,7 @@ def skin_normals(normals: np.ndarray, weights: np.ndarray, mats: np.ndarray) -> 
     return n / np.maximum(np.sqrt(np.sum(n * n, axis=1, keepdims=True)), 1e-12)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _lbs(v, w, mats, translate):
     """The blended 3x4 (or its 3x3 part, ``translate`` False) of each vertex applied to it."""
     n = v.shape[0]
@@ -184,7 +184,7 @@ def skin_with_normals(vertices: np.ndarray, normals: np.ndarray, weights: np.nda
     return V, N / np.maximum(np.sqrt(np.sum(N * N, axis=1, keepdims=True)), 1e-12)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _lbs2(v, nrm, w, mats):
     """:func:`_lbs` of the vertices (with translation) and of the normals (without) at once."""
     n = v.shape[0]

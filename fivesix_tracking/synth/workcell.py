@@ -7,11 +7,14 @@ Deterministic for a given seed.
 
 from __future__ import annotations
 
+import threading
 import time
 from collections import defaultdict
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Iterator
 
+import numba
 import numpy as np
 
 from ..camera import Intrinsics
@@ -123,7 +126,8 @@ class Workcell:
 
     def __init__(self, seq: Sequence, rig: list[SimCamera] | None = None, *,
                  depth_model: DepthModel = DepthModel(), timing: TimingModel = TimingModel(),
-                 bridge_applies_shift: bool = True, realism: Realism | str | None = None):
+                 bridge_applies_shift: bool = True, realism: Realism | str | None = None,
+                 camera_workers: int | None = None):
         self.seq = seq
         #: the Kinect v2 effects rendered (synth.realism): ``realism`` or the sequence's level
         self.realism = realism_level(realism if realism is not None else seq.realism)
@@ -154,17 +158,29 @@ class Workcell:
         #: their seconds also counted in the stage)
         self.stage_s: dict[str, float] = defaultdict(float)
         self.substage_s: dict[str, float] = defaultdict(float)
+        self._stage_lock = threading.Lock()
+        #: cameras rendered at once, each by one worker thread whose numba kernels get
+        #: ``numba threads // workers`` threads (the kernels release the GIL, so one camera's
+        #: Python overlaps another's kernels); 1 = one camera after the other, all threads each.
+        #: None: as many as numba has threads, at most one per camera. The output is the same.
+        n_threads = numba.config.NUMBA_NUM_THREADS
+        w = min(len(self.rig), n_threads) if camera_workers is None else int(camera_workers)
+        self.camera_workers = max(1, min(w, len(self.rig)))
+        self._kernel_threads = max(1, n_threads // self.camera_workers)
+        self._pool: ThreadPoolExecutor | None = None
         self.render_s = 0.0
         self.frames_rendered = 0
 
     def _tick(self, stage: str, t0: float) -> float:
         t1 = time.perf_counter()
-        self.stage_s[stage] += t1 - t0
+        with self._stage_lock:
+            self.stage_s[stage] += t1 - t0
         return t1
 
     def _sub(self, part: str, t0: float) -> float:
         t1 = time.perf_counter()
-        self.substage_s[part] += t1 - t0
+        with self._stage_lock:
+            self.substage_s[part] += t1 - t0
         return t1
 
     # -- the realism effects (synth.realism; none at clean) ---------------------------------
@@ -301,13 +317,17 @@ class Workcell:
         labs = np.concatenate([self.static.label, dyn.label, [L.NONE]]).astype(np.uint8)
         return labs, np.append(self.albedo[mats], 0.0), self.colours[mats]
 
-    def _camera_frame(self, view: _View, cam_index: int, i: int, tools, r: np.random.Generator):
+    def _frame_times(self, view: _View, cam_index: int, i: int, r: np.random.Generator):
+        """Camera ``cam_index``'s stream times of frame i (draws from the frame's generator
+        ``r``: the cameras' in their order, before any is rendered)."""
         R = self.realism
         if R.any_timing_effect:
-            ft = frame_times_realistic(i, self.seq.fps, view.clock, self.timelines[cam_index], r, self.seq.seed,
-                                       cam_index, R, self.timing)
-        else:
-            ft = frame_times(i, self.seq.fps, view.clock, r, self.timing)
+            return frame_times_realistic(i, self.seq.fps, view.clock, self.timelines[cam_index], r, self.seq.seed,
+                                         cam_index, R, self.timing)
+        return frame_times(i, self.seq.fps, view.clock, r, self.timing)
+
+    def _camera_frame(self, view: _View, cam_index: int, i: int, tools, ft):
+        R = self.realism
         intr: Intrinsics = view.cam.intrinsics
         t0 = time.perf_counter()
         dyn_d = self._dynamic(ft.t_depth, tools)
@@ -370,11 +390,19 @@ class Workcell:
             t_frame = time.perf_counter()
             r = np.random.default_rng([self.seq.seed, i])
             tools = self._tools_at(i, r)
-            cams, times = [], []
-            for k, view in enumerate(self._views):
-                f, ft = self._camera_frame(view, k, i, tools, r)
-                cams.append(f)
-                times.append(ft.t_depth)
+            fts = [self._frame_times(view, k, i, r) for k, view in enumerate(self._views)]
+            if self.camera_workers > 1:
+                if self._pool is None:
+                    self._pool = ThreadPoolExecutor(self.camera_workers, thread_name_prefix="workcell",
+                                                    initializer=numba.set_num_threads,
+                                                    initargs=(self._kernel_threads,))
+                jobs = [self._pool.submit(self._camera_frame, view, k, i, tools, fts[k])
+                        for k, view in enumerate(self._views)]
+                out = [j.result() for j in jobs]
+            else:
+                out = [self._camera_frame(view, k, i, tools, fts[k]) for k, view in enumerate(self._views)]
+            cams = [f for f, _ in out]
+            times = [ft.t_depth for _, ft in out]
             t = float(np.mean(times))
             j = self.joints_at(t)
             self.frames_rendered += 1
