@@ -288,12 +288,6 @@ def _smooth_lookup(g, u, v, cell):
     return x * 1.5
 
 
-@njit(cache=True, nogil=True)
-def smooth_field_at(key, stream, u, v, cell, W):
-    """:func:`_smooth_field` callable from Python (the reference of the grid in tests)."""
-    return _smooth_field(key, stream, u, v, cell, W)
-
-
 @njit(cache=True, nogil=True, parallel=True)
 def _effects_kernel(z, normals, alb, z2, alb2, key, lateral_sd, jump_m, blur_on, blur_reject,
                     r4, corner_mm, wig_mm, wig_lut, interf_mm, band_phase, mp, mp_on,
