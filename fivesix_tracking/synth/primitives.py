@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 SPHERE, CAPSULE, BOX, ELLIPSOID, PLANE, TRIANGLE = 0, 1, 2, 3, 4, 5
 KIND_NAMES = {SPHERE: "sphere", CAPSULE: "capsule", BOX: "box", ELLIPSOID: "ellipsoid", PLANE: "plane",
@@ -158,11 +158,11 @@ def pack_triangles(vertices: np.ndarray, normals: np.ndarray, triangles: np.ndar
     return PackedScene(kind, g, bs, np.asarray(label, np.uint8), np.asarray(material, np.int32))
 
 
-@njit(cache=True, nogil=True, parallel=True)
+@njit(cache=True, nogil=True)
 def _move_triangles(src, rows, R, t, dst):
     """Rows ``rows`` of ``dst``: the triangles of ``src`` rotated by R and moved by t (normals
     rotated only)."""
-    for q in prange(rows.shape[0]):
+    for q in range(rows.shape[0]):
         i = rows[q]
         for k in range(6):
             o = 3 * k
@@ -171,13 +171,13 @@ def _move_triangles(src, rows, R, t, dst):
                 dst[i, o + a] = R[a, 0] * x + R[a, 1] * y + R[a, 2] * z + (t[a] if k < 3 else 0.0)
 
 
-@njit(cache=True, nogil=True, parallel=True)
+@njit(cache=True, nogil=True)
 def _gather_triangles(V, N, F):
     """Geom rows (m, GEOM_SIZE) and bounding spheres (m, 4) of triangles ``F`` (one pass)."""
     m = F.shape[0]
     g = np.zeros((m, GEOM_SIZE))
     bs = np.empty((m, 4))
-    for i in prange(m):
+    for i in range(m):
         for k in range(3):
             for a in range(3):
                 g[i, 3 * k + a] = V[F[i, k], a]
@@ -228,10 +228,10 @@ def to_camera(scene: PackedScene, T_cam_world: np.ndarray) -> PackedScene:
     return PackedScene(k, g, bs, scene.label, scene.material)
 
 
-@njit(cache=True, nogil=True, parallel=True)
+@njit(cache=True, nogil=True)
 def _move_triangles_bs(src, src_bs, rows, R, t, dst, dst_bs):
     """:func:`_move_triangles` into ``dst``, and the rows' bounding spheres into ``dst_bs``."""
-    for q in prange(rows.shape[0]):
+    for q in range(rows.shape[0]):
         i = rows[q]
         for k in range(6):  # as _move_triangles
             o = 3 * k

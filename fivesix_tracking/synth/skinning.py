@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from ..joints import CHEST, HEAD, L_ELBOW, L_SHOULDER, L_WRIST, NECK, R_ELBOW, R_SHOULDER, R_WRIST
 
@@ -172,7 +172,7 @@ def _lbs(v, w, mats, translate):
 
 def skin_with_normals(vertices: np.ndarray, normals: np.ndarray, weights: np.ndarray,
                       mats: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`skin` and :func:`skin_normals` in one parallel pass (each vertex's blended matrix
+    """:func:`skin` and :func:`skin_normals` in one pass (each vertex's blended matrix
     formed once): the same numbers bit for bit. Raises ``ValueError`` on mismatched shapes."""
     v = np.ascontiguousarray(vertices, dtype=np.float64)
     n = np.ascontiguousarray(normals, dtype=np.float64)
@@ -184,14 +184,14 @@ def skin_with_normals(vertices: np.ndarray, normals: np.ndarray, weights: np.nda
     return V, N / np.maximum(np.sqrt(np.sum(N * N, axis=1, keepdims=True)), 1e-12)
 
 
-@njit(cache=True, nogil=True, parallel=True)
+@njit(cache=True, nogil=True)
 def _lbs2(v, nrm, w, mats):
     """:func:`_lbs` of the vertices (with translation) and of the normals (without) at once."""
     n = v.shape[0]
     nb = mats.shape[0]
     out_v = np.zeros((n, 3))
     out_n = np.zeros((n, 3))
-    for i in prange(n):
+    for i in range(n):
         # the blended 3x4, summed over the bones in order as _lbs does
         m00 = m01 = m02 = m03 = m10 = m11 = m12 = m13 = m20 = m21 = m22 = m23 = 0.0
         for b in range(nb):
