@@ -1,6 +1,7 @@
 """Render-time benchmark of the synthetic workcell: prints JSON.
 
     .venv/bin/python bench/render_bench.py [--frames N] [--subject S --action A] [--body B] [--size] [--realism L]
+                                           [--camera-workers K]
 
 Reports ms per four-camera frame (total and per stage) after a warm-up frame (numba compile),
 and with --size the bag bytes per frame with and without points (one short sequence written to
@@ -17,6 +18,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import numba
+
 from fivesix_tracking.synth.dataset import sequence
 from fivesix_tracking.synth.output import write_sequence
 from fivesix_tracking.synth.workcell import Workcell
@@ -30,6 +33,8 @@ def main() -> None:
     ap.add_argument("--size", action="store_true")
     ap.add_argument("--body", choices=("capsules", "mesh"), default=None, help="default: the dataset's")
     ap.add_argument("--realism", help="synth.realism level (default: realism.DEFAULT_REALISM)")
+    ap.add_argument("--camera-workers", type=int, default=None,
+                    help="cameras rendered at once (Workcell.camera_workers; default: one per numba thread)")
     a = ap.parse_args()
 
     def seq(n):
@@ -37,10 +42,11 @@ def main() -> None:
         s.realism = a.realism
         return s if a.body is None else dataclasses.replace(s, body=a.body)
 
-    wc = Workcell(seq(a.frames + 1))
+    wc = Workcell(seq(a.frames + 1), camera_workers=a.camera_workers)
     it = wc.frames()
     next(it)  # warm-up: numba compile / cache load
     wc.stage_s.clear()
+    wc.substage_s.clear()
     t0 = time.perf_counter()
     c0 = time.process_time()
     n = sum(1 for _ in it)
@@ -56,6 +62,9 @@ def main() -> None:
         "ms_per_frame": round(1000 * wall / n, 1),
         "cpu_ms_per_frame": round(1000 * cpu / n, 1),
         "stage_ms_per_frame": {k: round(1000 * v / n, 1) for k, v in sorted(wc.stage_s.items())},
+        "substage_ms_per_frame": {k: round(1000 * v / n, 1) for k, v in sorted(wc.substage_s.items())},
+        "numba_threads": numba.get_num_threads(),
+        "camera_workers": wc.camera_workers,
         "target_ms_per_frame": 150,
         "load_average_1min": round(os.getloadavg()[0], 2),
     }

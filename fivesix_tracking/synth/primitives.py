@@ -158,7 +158,7 @@ def pack_triangles(vertices: np.ndarray, normals: np.ndarray, triangles: np.ndar
     return PackedScene(kind, g, bs, np.asarray(label, np.uint8), np.asarray(material, np.int32))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _move_triangles(src, rows, R, t, dst):
     """Rows ``rows`` of ``dst``: the triangles of ``src`` rotated by R and moved by t (normals
     rotated only)."""
@@ -171,7 +171,7 @@ def _move_triangles(src, rows, R, t, dst):
                 dst[i, o + a] = R[a, 0] * x + R[a, 1] * y + R[a, 2] * z + (t[a] if k < 3 else 0.0)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _gather_triangles(V, N, F):
     """Geom rows (m, GEOM_SIZE) and bounding spheres (m, 4) of triangles ``F`` (one pass)."""
     m = F.shape[0]
@@ -209,6 +209,43 @@ def to_camera(scene: PackedScene, T_cam_world: np.ndarray) -> PackedScene:
     """Express a packed scene in a camera frame. ``T_cam_world`` maps world points to camera."""
     R = T_cam_world[:3, :3]
     t = T_cam_world[:3, 3]
+    k = scene.kind
+    is_tri = k == TRIANGLE
+    tri = np.flatnonzero(is_tri)
+    if len(tri) == 0:
+        return _to_camera_analytic(scene, R, t)
+    # the triangles (the skinned body: nearly all rows) in one numba pass, the few analytic
+    # primitives as before on their own rows
+    g = np.empty_like(scene.geom)
+    bs = np.empty_like(scene.bsphere)
+    _move_triangles_bs(scene.geom, scene.bsphere, tri, np.ascontiguousarray(R), np.ascontiguousarray(t), g, bs)
+    other = np.flatnonzero(~is_tri)
+    if len(other):
+        sub = _to_camera_analytic(PackedScene(k[other], scene.geom[other], scene.bsphere[other], scene.label[other],
+                                              scene.material[other]), R, t)
+        g[other] = sub.geom
+        bs[other] = sub.bsphere
+    return PackedScene(k, g, bs, scene.label, scene.material)
+
+
+@njit(cache=True, nogil=True)
+def _move_triangles_bs(src, src_bs, rows, R, t, dst, dst_bs):
+    """:func:`_move_triangles` into ``dst``, and the rows' bounding spheres into ``dst_bs``."""
+    for q in range(rows.shape[0]):
+        i = rows[q]
+        for k in range(6):  # as _move_triangles
+            o = 3 * k
+            x, y, z = src[i, o], src[i, o + 1], src[i, o + 2]
+            for a in range(3):
+                dst[i, o + a] = R[a, 0] * x + R[a, 1] * y + R[a, 2] * z + (t[a] if k < 3 else 0.0)
+        x, y, z = src_bs[i, 0], src_bs[i, 1], src_bs[i, 2]
+        for a in range(3):
+            dst_bs[i, a] = R[a, 0] * x + R[a, 1] * y + R[a, 2] * z + t[a]
+        dst_bs[i, 3] = src_bs[i, 3]
+
+
+def _to_camera_analytic(scene: PackedScene, R: np.ndarray, t: np.ndarray) -> PackedScene:
+    """:func:`to_camera` of a scene (any kinds; triangles moved by :func:`_move_triangles`)."""
     g = scene.geom.copy()
     k = scene.kind
     # points: every kind stores a point at 0:3
@@ -228,3 +265,9 @@ def to_camera(scene: PackedScene, T_cam_world: np.ndarray) -> PackedScene:
     bs = scene.bsphere.copy()
     bs[:, 0:3] = scene.bsphere[:, 0:3] @ R.T + t
     return PackedScene(k, g, bs, scene.label, scene.material)
+
+
+def to_camera_reference(scene: PackedScene, T_cam_world: np.ndarray) -> PackedScene:
+    """The former :func:`to_camera` (every row through numpy first): the reference it is
+    tested against."""
+    return _to_camera_analytic(scene, T_cam_world[:3, :3], T_cam_world[:3, 3])

@@ -7,11 +7,14 @@ Deterministic for a given seed.
 
 from __future__ import annotations
 
+import threading
 import time
 from collections import defaultdict
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Iterator
 
+import numba
 import numpy as np
 
 from ..camera import Intrinsics
@@ -25,7 +28,7 @@ from .clutter import OTHER_PERSON, drape_primitives, make_nurse, nurse_primitive
 from .materials import palette, specular
 from .mesh_body import MeshBody
 from .primitives import PackedScene, pack, to_camera
-from .raycast import Hits, raycast, raycast_into
+from .raycast import Hits, hit_attributes, label_box, raycast, raycast_into
 from .rig import SimCamera, default_rig, perturbed_extrinsics
 from .scene import initial_tools, robot_primitives, static_primitives, step_tools, tool_primitives
 from .noise import make_key
@@ -123,7 +126,8 @@ class Workcell:
 
     def __init__(self, seq: Sequence, rig: list[SimCamera] | None = None, *,
                  depth_model: DepthModel = DepthModel(), timing: TimingModel = TimingModel(),
-                 bridge_applies_shift: bool = True, realism: Realism | str | None = None):
+                 bridge_applies_shift: bool = True, realism: Realism | str | None = None,
+                 camera_workers: int | None = None):
         self.seq = seq
         #: the Kinect v2 effects rendered (synth.realism): ``realism`` or the sequence's level
         self.realism = realism_level(realism if realism is not None else seq.realism)
@@ -150,14 +154,33 @@ class Workcell:
         self._views = [self._make_view(c, clk, r) for c, clk in zip(self.rig, self.clocks)]
         self._setup_effects()
         #: accumulated seconds per rendering stage (for bench/), the whole frames' seconds, and
-        #: the frames they cover
+        #: the frames they cover; ``substage_s`` splits the realism stages (keys "stage.part",
+        #: their seconds also counted in the stage)
         self.stage_s: dict[str, float] = defaultdict(float)
+        self.substage_s: dict[str, float] = defaultdict(float)
+        self._stage_lock = threading.Lock()
+        #: cameras rendered at once, each by one worker thread whose numba kernels get
+        #: ``numba threads // workers`` threads (the kernels release the GIL, so one camera's
+        #: Python overlaps another's kernels); 1 = one camera after the other, all threads each.
+        #: None: as many as numba has threads, at most one per camera. The output is the same.
+        n_threads = numba.config.NUMBA_NUM_THREADS
+        w = min(len(self.rig), n_threads) if camera_workers is None else int(camera_workers)
+        self.camera_workers = max(1, min(w, len(self.rig)))
+        self._kernel_threads = max(1, n_threads // self.camera_workers)
+        self._pool: ThreadPoolExecutor | None = None
         self.render_s = 0.0
         self.frames_rendered = 0
 
     def _tick(self, stage: str, t0: float) -> float:
         t1 = time.perf_counter()
-        self.stage_s[stage] += t1 - t0
+        with self._stage_lock:
+            self.stage_s[stage] += t1 - t0
+        return t1
+
+    def _sub(self, part: str, t0: float) -> float:
+        t1 = time.perf_counter()
+        with self._stage_lock:
+            self.substage_s[part] += t1 - t0
         return t1
 
     # -- the realism effects (synth.realism; none at clean) ---------------------------------
@@ -191,32 +214,36 @@ class Workcell:
                 r4=corner_r4(view.cam.intrinsics) if R.corner_mm[1] > 0 else None, static_multipath=mp)
         self._specular = specular(len(self.colours))
 
-    def _measure_realistic(self, view: _View, cam_index: int, i: int, hd: Hits, albedo: np.ndarray, t: float,
+    def _measure_realistic(self, view: _View, cam_index: int, i: int, hd: Hits, alb: np.ndarray, t: float,
                            tools, labels: np.ndarray) -> np.ndarray:
-        """The depth image with the realism level's depth effects (sensor.measure_depth_realistic)."""
+        """The depth image with the realism level's depth effects (sensor.measure_depth_realistic);
+        ``alb`` and ``labels`` are the per-pixel IR albedo and labels of ``hd``."""
         R, e, intr = self.realism, view.effects, view.cam.intrinsics
-        alb = albedo[hd.prim]
         z_late = alb_late = None
+        t0 = time.perf_counter()
         if R.blur_window_s > 0:  # the end of the nine raw captures' window
             dyn_l = self._dynamic(t + R.blur_window_s, tools)
+            t0 = self._sub("depth_model.blur_scene", t0)
             hl = self._render(view.static_depth, dyn_l, view.T_cam_world, intr.K)
-            z_late, alb_late = hl.depth, self._per_prim(dyn_l)[1][hl.prim]
+            labs_l, albedo_l, _ = self._per_prim(dyn_l)
+            z_late, alb_late = hl.depth, hit_attributes(hl, labs_l, albedo_l, want_true=False)[1]
+            t0 = self._sub("depth_model.blur_raycast", t0)
         mp = None
         if R.multipath_mm > 0:  # recomputed only around the people (tools and robot: the static map's)
-            dyn = (labels >= L.PERSON_MIN) & (labels <= L.PERSON_MAX) | (labels == OTHER_PERSON)
-            rows, cols = np.flatnonzero(dyn.any(axis=1)), np.flatnonzero(dyn.any(axis=0))
+            box = label_box(labels, L.PERSON_MIN, L.PERSON_MAX, OTHER_PERSON)
             mp = e.static_multipath
-            if len(rows):
+            if box is not None:
                 m = MULTIPATH_REACH + 4
                 H, W = hd.depth.shape
-                region = (max(rows[0] - m, 0), min(rows[-1] + 1 + m, H), max(cols[0] - m, 0), min(cols[-1] + 1 + m, W))
+                region = (max(box[0] - m, 0), min(box[1] + m, H), max(box[2] - m, 0), min(box[3] + m, W))
                 mp = multipath_bias_mm(hd.depth, hd.normal, alb, view.rays, R.multipath_mm, R.multipath_range_m,
                                        region=region, base=e.static_multipath)
+        t0 = self._sub("depth_model.multipath", t0)
         holes, interf = 0.0, 0.0
         if in_spell(t, e.interference):
             interf = interference_amplitude_mm(t, 1.0, e.beat_hz, e.beat_phase, R.interference_mm)
             holes = R.interference_holes
-        return measure_depth_realistic(
+        out = measure_depth_realistic(
             hd.depth, hd.normal, alb, view.rays, make_key(self.seq.seed, i, cam_index, 0),
             make_key(self.seq.seed, i, cam_index, 2), r4=e.r4, corner_mm=e.corner_mm, wiggle_mm=R.wiggle_mm,
             wiggle_period_m=R.wiggle_period_m, wiggle_phase=e.wiggle_phase, interference_mm=interf,
@@ -225,6 +252,8 @@ class Workcell:
             bilateral_range_mm=R.bilateral_range_mm, holes=holes, residual_bias_mm=view.residual_bias_mm,
             depth_shift_mm=view.cam.calib.depth_shift_mm, bridge_applies_shift=self.bridge_applies_shift,
             model=self.depth_model)
+        self._sub("depth_model.sensor", t0)
+        return out
 
     def _colour_realistic(self, view: _View, cam_index: int, i: int, hc: Hits, dyn_c: PackedScene) -> np.ndarray:
         """The colour camera's image with the realism level's colour effects (before registration)."""
@@ -232,19 +261,23 @@ class Workcell:
         _, _, colours = self._per_prim(dyn_c)
         key = make_key(self.seq.seed, i, cam_index, 1)
         R_wc = invert(view.T_colour_world)
+        t0 = time.perf_counter()
         if R.shadows or R.highlights:
             shadow_z = None
             if R.shadows:
                 sc = to_camera(dyn_c, lamp_camera(R.lamp_world))
                 shadow_z = raycast(sc, LAMP_F, LAMP_F, 0.5 * LAMP_SIZE, 0.5 * LAMP_SIZE, LAMP_SIZE, LAMP_SIZE).depth
+                t0 = self._sub("colour_model.shadow_map", t0)
             mats = np.concatenate([self.static.material, dyn_c.material])
             spec = self._specular[mats] if R.highlights else np.zeros((len(mats), 2))
             img = shade_lamp(hc.prim, hc.depth, hc.normal, colours, spec, view.colour_K, R_wc, view.lighting, key,
                              R.lamp_world, shadow_z, R.shadow_ambient)
         else:
             img = shade(hc.prim, hc.normal, colours, R_wc[:3, :3], view.lighting, key)
+        t0 = self._sub("colour_model.shade", t0)
         if R.jpeg_quality:
             img = mjpeg(img, R.jpeg_quality)
+            self._sub("colour_model.jpeg", t0)
         return img
 
     # -- per-camera constants -------------------------------------------------------------
@@ -284,13 +317,17 @@ class Workcell:
         labs = np.concatenate([self.static.label, dyn.label, [L.NONE]]).astype(np.uint8)
         return labs, np.append(self.albedo[mats], 0.0), self.colours[mats]
 
-    def _camera_frame(self, view: _View, cam_index: int, i: int, tools, r: np.random.Generator):
+    def _frame_times(self, view: _View, cam_index: int, i: int, r: np.random.Generator):
+        """Camera ``cam_index``'s stream times of frame i (draws from the frame's generator
+        ``r``: the cameras' in their order, before any is rendered)."""
         R = self.realism
         if R.any_timing_effect:
-            ft = frame_times_realistic(i, self.seq.fps, view.clock, self.timelines[cam_index], r, self.seq.seed,
-                                       cam_index, R, self.timing)
-        else:
-            ft = frame_times(i, self.seq.fps, view.clock, r, self.timing)
+            return frame_times_realistic(i, self.seq.fps, view.clock, self.timelines[cam_index], r, self.seq.seed,
+                                         cam_index, R, self.timing)
+        return frame_times(i, self.seq.fps, view.clock, r, self.timing)
+
+    def _camera_frame(self, view: _View, cam_index: int, i: int, tools, ft):
+        R = self.realism
         intr: Intrinsics = view.cam.intrinsics
         t0 = time.perf_counter()
         dyn_d = self._dynamic(ft.t_depth, tools)
@@ -298,11 +335,12 @@ class Workcell:
         hd = self._render(view.static_depth, dyn_d, view.T_cam_world, intr.K)
         t0 = self._tick("raycast", t0)
         labs, albedo, _ = self._per_prim(dyn_d)
-        labels = labs[hd.prim]  # index -1 picks the trailing NONE / 0.0
+        # index -1 picks the trailing NONE / 0.0
+        labels, alb, true_mm = hit_attributes(hd, labs, albedo)
         if R.any_depth_effect:
-            depth = self._measure_realistic(view, cam_index, i, hd, albedo, ft.t_depth, tools, labels)
+            depth = self._measure_realistic(view, cam_index, i, hd, alb, ft.t_depth, tools, labels)
         else:
-            depth = measure_depth(hd.depth, hd.normal, albedo[hd.prim], view.rays,
+            depth = measure_depth(hd.depth, hd.normal, alb, view.rays,
                                   make_key(self.seq.seed, i, cam_index, 0),
                                   residual_bias_mm=view.residual_bias_mm,
                                   depth_shift_mm=view.cam.calib.depth_shift_mm,
@@ -327,9 +365,8 @@ class Workcell:
             K_reg = view.colour_K
         colour = register_colour(depth, intr, colour_img, hc.depth, K_reg, cal.color_R, cal.color_t)
         self._tick("colour_model", t0)
-        true_mm = np.where(np.isfinite(hd.depth), np.minimum(hd.depth * 1000.0, 65535.0), 0.0)
         frame = CameraFrame(view.cam.name, intr, depth, colour, labels, ft.depth, ft.colour, ft.points,
-                            np.rint(true_mm).astype(np.uint16), capture_t=float(ft.t_depth))
+                            true_mm, capture_t=float(ft.t_depth))
         return frame, ft
 
     def _tools_at(self, i: int, r: np.random.Generator):
@@ -353,11 +390,19 @@ class Workcell:
             t_frame = time.perf_counter()
             r = np.random.default_rng([self.seq.seed, i])
             tools = self._tools_at(i, r)
-            cams, times = [], []
-            for k, view in enumerate(self._views):
-                f, ft = self._camera_frame(view, k, i, tools, r)
-                cams.append(f)
-                times.append(ft.t_depth)
+            fts = [self._frame_times(view, k, i, r) for k, view in enumerate(self._views)]
+            if self.camera_workers > 1:
+                if self._pool is None:
+                    self._pool = ThreadPoolExecutor(self.camera_workers, thread_name_prefix="workcell",
+                                                    initializer=numba.set_num_threads,
+                                                    initargs=(self._kernel_threads,))
+                jobs = [self._pool.submit(self._camera_frame, view, k, i, tools, fts[k])
+                        for k, view in enumerate(self._views)]
+                out = [j.result() for j in jobs]
+            else:
+                out = [self._camera_frame(view, k, i, tools, fts[k]) for k, view in enumerate(self._views)]
+            cams = [f for f, _ in out]
+            times = [ft.t_depth for _, ft in out]
             t = float(np.mean(times))
             j = self.joints_at(t)
             self.frames_rendered += 1
