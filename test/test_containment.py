@@ -49,10 +49,10 @@ def pose() -> np.ndarray:
     return j
 
 
-def result(j, stamp_ns=0, present=None, **kw):
+def result(j, stamp_ns=0, present=None, radius=0.05, **kw):
     present = np.ones(N_JOINTS, bool) if present is None else present
     return SimpleNamespace(stamp=stamp_ns, joints=np.where(present[:, None], j, np.nan), present=present,
-                           cylinders=arm_cylinders(j, present, 0.05), sigma=kw.get("sigma"),
+                           cylinders=arm_cylinders(j, present, radius), sigma=kw.get("sigma"),
                            predicted=kw.get("predicted"), predicted_sigma=kw.get("predicted_sigma"),
                            horizon_s=kw.get("horizon_s", 0.0))
 
@@ -132,6 +132,14 @@ def test_arm_envelope_radius_and_hand():
     # a point on the hand, 10 cm past the wrist, 8 cm off the axis, is inside; 14 cm past it is not
     assert contains(caps.values(), np.array([j[R_WRIST] + [0, -0.10, 0.08]]))[0]
     assert not contains(caps.values(), np.array([j[R_WRIST] + [0, -0.12 - 0.2, 0]]))[0]
+    # each bone its own radius (the default tracker's measured cylinders, upper arms thicker)
+    cyl = arm_cylinders(j, np.ones(N_JOINTS, bool), (0.08, 0.06, 0.075, 0.055))
+    assert [c.radius for c in cyl] == [0.08, 0.06, 0.075, 0.055]
+    caps = {c.name: c for c in envelopes(result(j, radius=(0.08, 0.06, 0.075, 0.055)), config=cfg).current}
+    assert caps["right_upper_arm"].radius == pytest.approx(0.08 + 0.04)
+    assert caps["right_forearm"].radius == pytest.approx(0.06 + 0.04)
+    assert caps["left_upper_arm"].radius == pytest.approx(0.075 + 0.04)
+    assert caps["left_forearm"].radius == pytest.approx(0.055 + 0.04)
 
 
 def test_missing_joints_reach_or_drop():
@@ -372,22 +380,42 @@ def test_fivesix_eval_reports_containment_on_the_rendered_dataset(capsys):
     assert r["envelope_radius_predicted_mm"] == pytest.approx(r["envelope_radius_mm"] + 1600 * 0.3, abs=1e-6)
 
 
-@pytest.mark.parametrize("body, realism", [
-    ("capsules", "clean"),
-    # A safety gap the skinned body found, left visible (strict: this fails once it is fixed, so
-    # the mark goes with the fix). On the default data the shipped margin (4 cm) holds 97.5% of
-    # the true arm surface on the true joints (all misses on the upper arms: the gown's shoulder
-    # and sleeve stand further off the bone than the capsule body's); 5 cm holds 99.3%, 6 cm
-    # 99.9% (measured 2026-12-24 on these frames). The margin is the tracker's
-    # (tracker/envelope.py, envelope_body_margin in config/workcell.yaml), not the renderer's.
-    pytest.param("mesh", "thesis", marks=pytest.mark.xfail(
-        strict=True, reason="envelope body_margin 4 cm holds 97.5% of the skinned body's arm (5 cm: 99.3%)")),
-])
+def measured_radii(frames, surface) -> tuple[float, float, float, float]:
+    """The cylinder radii the default tracker gives each bone (``BodyCalibration``): the median
+    over frames of a circle fitted to the limb's cross-section beside the bone's middle (30-70%),
+    fits with an RMS residual over 12 mm or a radius outside 15-100 mm left out, plus
+    ``radius_pad``; here on the true arm surface of each limb (the calibration: the fused cloud,
+    the trunk, the head and the other arm left out)."""
+    from fivesix_tracking.tracker.config import TrackerConfig
+    from fivesix_tracking.tracker.exclusive_count import cross_section, fit_circle
+    from fivesix_tracking.tracker.shapes import ARM_BONES
+
+    limbs = ((L.R_UPPER_ARM,), (L.R_FOREARM, L.R_HAND), (L.L_UPPER_ARM,), (L.L_FOREARM, L.L_HAND))
+    fits: tuple[list, list] = ([], [])
+    for i, f in enumerate(frames):
+        pts, labs, _ = surface.frame(i)
+        for k, (_, a, b) in enumerate(ARM_BONES):
+            m = np.isin(labs, limbs[k])
+            q = cross_section(pts[m].astype(float), np.zeros(int(m.sum()), np.uint8), f.joints[a], f.joints[b],
+                              0.3, 0.7)[0]
+            fit = fit_circle(q)
+            if fit is not None and fit[2] < 0.012 and 0.015 < fit[1] < 0.1:
+                fits[k % 2].append(fit[1])
+    assert len(fits[0]) >= 3 and len(fits[1]) >= 3
+    pad = TrackerConfig().radius_pad
+    ru, rf = float(np.median(fits[0])) + pad, float(np.median(fits[1])) + pad
+    return ru, rf, ru, rf
+
+
+@pytest.mark.parametrize("body, realism", [("capsules", "clean"), ("mesh", "thesis")])
 def test_default_envelope_on_true_joints_holds_the_rendered_arm(body, realism):
-    """The envelope sizes (body_margin, hand_length) against the renderer: on the true joints the
-    default envelope holds >= 98.5% of the true arm surface (99.7% over six whole sequences of
-    the capsule body), the tracker's bare 5 cm cylinders from shoulder to wrist far less (hands,
-    sleeves, folds)."""
+    """The envelope sizes (body_margin, hand_length) against the renderer: on the true joints,
+    with the cylinder radii the default tracker measures from the cloud (each bone its own,
+    :func:`measured_radii`), the default envelope holds >= 98.5% of the true arm surface; the
+    bare cylinders far less (hands, sleeves, folds). The thesis's fixed 5 cm cylinders are too
+    thin for the skinned body's gowned arm (upper arm about 8.5 cm from the bone on this subject,
+    the sleeve hanging under it): with them the same margin holds 97.5% there (the ``seed``
+    profile's envelope, whose cylinders are fixed)."""
     from fivesix_tracking.containment import ArmSurfaceCollector
     from fivesix_tracking.synth.dataset import sequence
     from fivesix_tracking.synth.workcell import Workcell
@@ -404,13 +432,20 @@ def test_default_envelope_on_true_joints_holds_the_rendered_arm(body, realism):
     data = SimpleNamespace(gt_t=t, gt_stamp=np.array([f.stamp_ns for f in frames]),
                            gt_joints=np.stack([f.joints for f in frames]), fps=5.0, groups={},
                            arm_surface=col.result())
-    res = [result(f.joints, stamp_ns=f.stamp_ns) for f in frames]
+    radii = measured_radii(frames, data.arm_surface)
+    assert radii[0] > radii[1]  # the upper arm is the thicker limb
     out = SimpleNamespace(scored=np.ones(len(t), bool))
-    rows = containment_rows(data, out, skip_s=0.0, results=res)
-    assert len(rows) == len(frames) and all(r.n_points == 1000 for r in rows)
-    assert np.mean([r.inside for r in rows]) >= 0.985
-    bare = containment_rows(data, out, skip_s=0.0, results=res, config=EnvelopeConfig(body_margin=0, hand_length=0))
-    assert np.mean([r.inside for r in bare]) < 0.85
+
+    def held(r, config=None) -> float:
+        res = [result(f.joints, stamp_ns=f.stamp_ns, radius=r) for f in frames]
+        rows = containment_rows(data, out, skip_s=0.0, results=res, config=config)
+        assert len(rows) == len(frames) and all(x.n_points == 1000 for x in rows)
+        return float(np.mean([x.inside for x in rows]))
+
+    assert held(radii) >= 0.985
+    assert held(radii, EnvelopeConfig(body_margin=0, hand_length=0)) < 0.85
+    if body == "mesh":
+        assert held(0.05) < 0.985
 
 
 def test_arm_surface_takes_the_true_capture_times_at_thesis():

@@ -9,6 +9,7 @@ its axes (rows, unit vectors) and half extents along them.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 
@@ -108,13 +109,15 @@ def body_axes(body: BodyConfig) -> np.ndarray:
     return np.stack([np.cross(left, up), left, up])
 
 
-def arm_cylinders(joints: np.ndarray, present: np.ndarray, radius: float = ARM_RADIUS) -> tuple[Cylinder, ...]:
-    """The four arm cylinders from the nine joints (9, 3) and their presence flags (9,).
-    A bone is present when its child joint is; a missing bone keeps NaN caps if its joint has
-    no position."""
+def arm_cylinders(joints: np.ndarray, present: np.ndarray,
+                  radius: float | Sequence[float] = ARM_RADIUS) -> tuple[Cylinder, ...]:
+    """The four arm cylinders from the nine joints (9, 3) and their presence flags (9,), of
+    ``radius``: one for all, or one per bone (4, ``ARM_BONES`` order). A bone is present when its
+    child joint is; a missing bone keeps NaN caps if its joint has no position."""
+    rad = np.broadcast_to(np.asarray(radius, dtype=float), (len(ARM_BONES),))
     return tuple(Cylinder(name, np.asarray(joints[p], float).copy(), np.asarray(joints[c], float).copy(),
-                          float(radius), bool(present[c]))
-                 for name, p, c in ARM_BONES)
+                          float(rad[i]), bool(present[c]))
+                 for i, (name, p, c) in enumerate(ARM_BONES))
 
 
 def torso_box(body: BodyConfig, depth: float = 0.24, height: float = 0.55, margin: float = 0.0) -> Box:
