@@ -4,10 +4,13 @@ outputs (its joints and sigmas, latency 0) and on the true joints with the cylin
 tracker measured (sigma 0: what the body margin and the radii alone hold), with the share of
 all true points each limb leaves outside.
 
-    PYTHONPATH=$PWD .venv/bin/python bench/envelope_bench.py --clips 1-13 --frames 25 [--shared-radius]
+    PYTHONPATH=$PWD .venv/bin/python bench/envelope_bench.py --clips 1-13 --frames 25
+    PYTHONPATH=$PWD .venv/bin/python bench/envelope_bench.py --mocap tune --frames 25
 
-``--shared-radius``: every bone's cylinder at the larger of the two measured radii (the default
-tracker's output before each bone carried its own). Reads the fused clouds that
+``--mocap tune|report``: the ``_wide`` motion-capture clips of that half instead
+(bench/motions_track.py's split and subjects; skipped with a message when absent).
+
+Reads the fused clouds that
 bench/generalisation.py caches (.cache/fused), detects what is missing. Prints JSON.
 """
 
@@ -16,7 +19,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from dataclasses import replace
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -36,12 +38,9 @@ from fivesix_tracking.tracker.envelope import contains, current_envelope, mean_r
 from fivesix_tracking.tracker.shapes import arm_cylinders  # noqa: E402
 
 
-def clip_rows(d, out, shared: bool) -> dict:
+def clip_rows(d, out) -> dict:
     """One clip: containment and mean radius on the tracker's outputs and on the true joints."""
     results = list(out.results)
-    if shared:
-        results = [replace(r, cylinders=tuple(replace(c, radius=max(x.radius for x in r.cylinders))
-                                              for c in r.cylinders)) for r in results]
     rows = containment_rows(d, out, skip_s=1.0, results=results)
     radii = [c.radius for c in results[-1].cylinders[:4]]
     ins, rad, names, inside_all = [], [], [], []
@@ -75,13 +74,29 @@ def main(argv: list[str] | None = None) -> int:
                     default=tuple(range(1, 14)))
     ap.add_argument("--frames", type=int, default=25)
     ap.add_argument("--cache", default=".cache/fused")
-    ap.add_argument("--shared-radius", action="store_true")
+    ap.add_argument("--mocap", choices=("tune", "report", "all"))
     a = ap.parse_args(argv)
-    datas = cached(motions_dataset(clips=a.clips), None, a.cache, a.frames)
-    clips = {d.name: clip_rows(d, track_sequence(d, "default"), a.shared_radius) for d in datas}
+    if a.mocap:
+        from cached import cached_variants
+        from motions_track import MOTIONS, clips as mocap_clips
+
+        from fivesix_tracking.synth.dataset import sequence
+        if not MOTIONS.is_dir():
+            print(f"envelope_bench: {MOTIONS} is absent: nothing to measure", file=sys.stderr)
+            return 0
+        seqs = []
+        for i, p in mocap_clips(a.mocap):
+            s = sequence(motion_csv=p, subject=1 + i % 5, n_frames=None)
+            s.n_frames = min(s.n_frames, a.frames) if a.frames else s.n_frames
+            s.name = f"{p.stem}_s{1 + i % 5}"
+            seqs.append(s)
+        datas = [v[0] for v in cached_variants(seqs, [None], a.cache)]
+    else:
+        datas = cached(motions_dataset(clips=a.clips), None, a.cache, a.frames)
+    clips = {d.name: clip_rows(d, track_sequence(d, "default")) for d in datas}
     r4 = lambda v: round(float(v), 4)  # noqa: E731
     pts = sum(c["points"] for c in clips.values())
-    out = {"benchmark": "envelope_bench", "clips": len(clips), "frames_max": a.frames, "shared_radius": a.shared_radius,
+    out = {"benchmark": "envelope_bench", "set": f"mocap {a.mocap}" if a.mocap else "procedural", "clips": len(clips), "frames_max": a.frames,
            "containment": r4(np.mean([c["containment"] for c in clips.values()])),
            "worst_containment": r4(min(c["containment"] for c in clips.values())),
            "envelope_radius_mm": round(float(np.mean([c["radius_mm"] for c in clips.values()])), 1),

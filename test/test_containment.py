@@ -132,7 +132,7 @@ def test_arm_envelope_radius_and_hand():
     # a point on the hand, 10 cm past the wrist, 8 cm off the axis, is inside; 14 cm past it is not
     assert contains(caps.values(), np.array([j[R_WRIST] + [0, -0.10, 0.08]]))[0]
     assert not contains(caps.values(), np.array([j[R_WRIST] + [0, -0.12 - 0.2, 0]]))[0]
-    # each bone its own radius (the default tracker's measured cylinders, upper arms thicker)
+    # each bone its own radius (arm_cylinders takes one per bone too)
     cyl = arm_cylinders(j, np.ones(N_JOINTS, bool), (0.08, 0.06, 0.075, 0.055))
     assert [c.radius for c in cyl] == [0.08, 0.06, 0.075, 0.055]
     caps = {c.name: c for c in envelopes(result(j, radius=(0.08, 0.06, 0.075, 0.055)), config=cfg).current}
@@ -380,12 +380,13 @@ def test_fivesix_eval_reports_containment_on_the_rendered_dataset(capsys):
     assert r["envelope_radius_predicted_mm"] == pytest.approx(r["envelope_radius_mm"] + 1600 * 0.3, abs=1e-6)
 
 
-def measured_radii(frames, surface) -> tuple[float, float, float, float]:
-    """The cylinder radii the default tracker gives each bone (``BodyCalibration``): the median
-    over frames of a circle fitted to the limb's cross-section beside the bone's middle (30-70%),
-    fits with an RMS residual over 12 mm or a radius outside 15-100 mm left out, plus
-    ``radius_pad``; here on the true arm surface of each limb (the calibration: the fused cloud,
-    the trunk, the head and the other arm left out)."""
+def measured_radius(frames, surface) -> float:
+    """The cylinder radius the default tracker gives the arm bones (``BodyCalibration``): the
+    median over frames of a circle fitted to each limb's cross-section beside the bone's middle
+    (30-70%), fits with an RMS residual over 12 mm or a radius outside 15-100 mm left out, plus
+    ``radius_pad``, the larger of the upper arms' and the forearms'; here on the true arm
+    surface of each limb (the calibration: the fused cloud, the trunk, the head and the other
+    arm left out)."""
     from fivesix_tracking.tracker.config import TrackerConfig
     from fivesix_tracking.tracker.exclusive_count import cross_section, fit_circle
     from fivesix_tracking.tracker.shapes import ARM_BONES
@@ -402,20 +403,17 @@ def measured_radii(frames, surface) -> tuple[float, float, float, float]:
             if fit is not None and fit[2] < 0.012 and 0.015 < fit[1] < 0.1:
                 fits[k % 2].append(fit[1])
     assert len(fits[0]) >= 3 and len(fits[1]) >= 3
-    pad = TrackerConfig().radius_pad
-    ru, rf = float(np.median(fits[0])) + pad, float(np.median(fits[1])) + pad
-    return ru, rf, ru, rf
+    return max(float(np.median(fits[0])), float(np.median(fits[1]))) + TrackerConfig().radius_pad
 
 
 @pytest.mark.parametrize("body, realism", [("capsules", "clean"), ("mesh", "thesis")])
 def test_default_envelope_on_true_joints_holds_the_rendered_arm(body, realism):
     """The envelope sizes (body_margin, hand_length) against the renderer: on the true joints,
-    with the cylinder radii the default tracker measures from the cloud (each bone its own,
-    :func:`measured_radii`), the default envelope holds >= 98.5% of the true arm surface; the
-    bare cylinders far less (hands, sleeves, folds). The thesis's fixed 5 cm cylinders are too
-    thin for the skinned body's gowned arm (upper arm about 8.5 cm from the bone on this subject,
-    the sleeve hanging under it): with them the same margin holds 97.5% there (the ``seed``
-    profile's envelope, whose cylinders are fixed)."""
+    with the cylinder radius the default tracker measures from the cloud
+    (:func:`measured_radius`), the default envelope holds >= 98.5% of the true arm surface; the
+    bare cylinders far less (hands, sleeves, folds). The thesis's fixed 5 cm cylinders (the
+    seed's) are too thin for the skinned body's gowned arm (the upper arm 6-8 cm from the bone,
+    the sleeve hanging under it): with them the same margin holds 97.5% there."""
     from fivesix_tracking.containment import ArmSurfaceCollector
     from fivesix_tracking.synth.dataset import sequence
     from fivesix_tracking.synth.workcell import Workcell
@@ -432,8 +430,8 @@ def test_default_envelope_on_true_joints_holds_the_rendered_arm(body, realism):
     data = SimpleNamespace(gt_t=t, gt_stamp=np.array([f.stamp_ns for f in frames]),
                            gt_joints=np.stack([f.joints for f in frames]), fps=5.0, groups={},
                            arm_surface=col.result())
-    radii = measured_radii(frames, data.arm_surface)
-    assert radii[0] > radii[1]  # the upper arm is the thicker limb
+    radius = measured_radius(frames, data.arm_surface)
+    assert 0.05 < radius < 0.1
     out = SimpleNamespace(scored=np.ones(len(t), bool))
 
     def held(r, config=None) -> float:
@@ -442,8 +440,9 @@ def test_default_envelope_on_true_joints_holds_the_rendered_arm(body, realism):
         assert len(rows) == len(frames) and all(x.n_points == 1000 for x in rows)
         return float(np.mean([x.inside for x in rows]))
 
-    assert held(radii) >= 0.985
-    assert held(radii, EnvelopeConfig(body_margin=0, hand_length=0)) < 0.85
+    inside = held(radius)
+    assert inside >= 0.985
+    assert held(radius, EnvelopeConfig(body_margin=0, hand_length=0)) < inside - 0.05  # the margin and the hand matter
     if body == "mesh":
         assert held(0.05) < 0.985
 

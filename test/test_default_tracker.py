@@ -179,23 +179,6 @@ def test_builds_without_body_and_fills_optional_fields():
     assert t.frame == 0
 
 
-def test_each_bone_reports_its_own_measured_radius():
-    """The shape model's cylinders (and so the envelope, tracker/envelope.py) carry each bone's
-    own radius measured from the cloud: upper arms ``r_u``, forearms ``r_f`` (they used to carry
-    the larger of the two on all four bones: the forearm's envelope as thick as the upper arm's)."""
-    from fivesix_tracking.tracker.envelope import current_envelope
-
-    t = default_true_torso()
-    r = run(t, [(pose(), ())] * 8)[-1]
-    ru, rf, ru2, rf2 = (c.radius for c in r.cylinders)
-    pad = t.config.radius_pad
-    assert ru == ru2 and rf == rf2
-    assert ru == pytest.approx(R_UA + pad, abs=0.008) and rf == pytest.approx(R_FA + pad, abs=0.008)
-    assert ru > rf + 0.004
-    env = {c.name: c.radius for c in current_envelope(r)}
-    assert env["right_upper_arm"] - env["right_forearm"] >= ru - rf - 3 * float(np.nanmax(r.sigma)) - 1e-9
-
-
 def test_hand_extension_counts_the_hand_in_line():
     """``hand_extension`` (off in the default profile): the forearm's points counted on past the
     wrist, the hand's. With it the tracker still tracks a still person (whose hands are in line

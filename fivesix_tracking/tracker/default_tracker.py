@@ -203,9 +203,7 @@ class DefaultTracker:
                 arm_pts.append(np.stack([r["E"], r["W"]]))
         self._arm_points = self._claimed_points(fr, arm_pts)
         joints = np.where(present[:, None], hyp, np.nan)
-        # each bone its own measured radius (the envelope is sized from them: tracker/envelope.py)
-        radii = (fr.r_u, fr.r_f, fr.r_u, fr.r_f)
-        shapes = BodyShapes(arm_cylinders(hyp, present, radii), fr.trunk, head_cylinder(b, c.head_radius))
+        shapes = BodyShapes(arm_cylinders(hyp, present, max(fr.r_u, fr.r_f)), fr.trunk, head_cylinder(b, c.head_radius))
         pred = pred_sigma = None
         if self.predictor is not None:
             self.predictor.update(stamp_ns, joints, present, sigma)

@@ -126,16 +126,21 @@ class EnvelopeConfig:
     holds of the true arm surface: 61% with both 0 (the bare 5 cm cylinders), 75% with the hand
     alone, 98.3 / 99.3 / 99.7% with a margin of 2 / 3 / 4 cm: 4 cm and 12 cm leave the
     tracker's own error most of the 1% the 99% target allows.
-    The radius under the margin is each bone's own cylinder radius (:func:`bone_radii`), which
-    the default tracker measures from the cloud (``BodyCalibration``, per bone: upper arms
-    ``r_u``, forearms ``r_f``). The skinned body's gowned arm is thicker than the thesis's 5 cm
-    (``bench/arm_geometry.py``, 90 frames of the 30 sequences, true joints: the upper arm's
-    surface 52-63 mm from the bone in the median, 76-105 mm at the 99th percentile, most of the
-    far points under the arm, the sleeve hanging; the forearm 53 mm near the elbow to 26 mm at
-    the wrist in the median, 75 to 53 mm at the 99th), so with fixed 5 cm cylinders (the seed) this margin holds 98.1% there; with the
-    measured radii 99.98% (``test_default_envelope_on_true_joints_holds_the_rendered_arm``). What
-    it misses then is the hand bent off the forearm's line (points 12-24 cm from the wrist,
-    20-60 deg off the axis; ``bench/envelope_bench.py``).
+    The radius under the margin is the tracker's cylinder radius (:func:`bone_radii`), which
+    the default tracker measures from the cloud (``BodyCalibration``: ``max(r_u, r_f)`` on all
+    four bones; the seed keeps the thesis's 5 cm). The skinned body's gowned arm is thicker than
+    5 cm (``bench/arm_geometry.py``, 90 frames of the 30 5six sequences, true joints: the upper
+    arm's surface 52-63 mm from the bone in the median, 76-105 mm at the 99th percentile, most
+    of the far points under the arm, the sleeve hanging; the forearm 53 mm near the elbow to
+    26 mm at the wrist in the median, 75 to 53 mm at the 99th), so with fixed 5 cm cylinders
+    this margin holds 98.1% there, with the measured radius 99.8-99.9% (procedural and mocap
+    tune halves, ``bench/envelope_bench.py``; 100% on the frames of
+    ``test_default_envelope_on_true_joints_holds_the_rendered_arm``). What it misses then is
+    mostly the hand bent off the forearm's line (12-24 cm from the wrist, 20-60 deg off the
+    axis). Each bone on its own radius (the forearm's ``r_f``, 7-20 mm thinner) was tried: the
+    mean radius 7 mm smaller on the true joints, but the forearm's capsule also holds the hand,
+    which is no thinner than the upper arm, and the hand's misses doubled (true-joint
+    containment 99.8 -> 99.5% procedural, 99.9 -> 99.8% mocap, one clip 99.2 -> 97.8%).
     ``k_sigma_predicted``: the same for the predicted envelope (None: ``k_sigma``).
     ``missing``: "reach" or "drop" (module docstring); ``upper_arm_max`` / ``forearm_max``: the
     bone lengths a reach sphere assumes (the 5six subjects have 0.26-0.33 / 0.23-0.29 m).
