@@ -7,7 +7,8 @@ all true points each limb leaves outside.
     PYTHONPATH=$PWD .venv/bin/python bench/envelope_bench.py --clips 1-13 --frames 25
     PYTHONPATH=$PWD .venv/bin/python bench/envelope_bench.py --mocap tune --frames 25
 
-``--mocap tune|report``: the ``_wide`` motion-capture clips of that half instead
+``--radius R``: the true-joint envelope on cylinders of R (0.05: the thesis's) instead of the
+tracker's measured radius. ``--mocap tune|report``: the ``_wide`` motion-capture clips of that half instead
 (bench/motions_track.py's split and subjects; skipped with a message when absent).
 
 Reads the fused clouds that
@@ -38,11 +39,12 @@ from fivesix_tracking.tracker.envelope import contains, current_envelope, mean_r
 from fivesix_tracking.tracker.shapes import arm_cylinders  # noqa: E402
 
 
-def clip_rows(d, out) -> dict:
-    """One clip: containment and mean radius on the tracker's outputs and on the true joints."""
+def clip_rows(d, out, radius: float | None = None) -> dict:
+    """One clip: containment and mean radius on the tracker's outputs and on the true joints
+    (with the tracker's last cylinder radii, or ``radius`` for all bones)."""
     results = list(out.results)
     rows = containment_rows(d, out, skip_s=1.0, results=results)
-    radii = [c.radius for c in results[-1].cylinders[:4]]
+    radii = [c.radius for c in results[-1].cylinders[:4]] if radius is None else [radius] * 4
     ins, rad, names, inside_all = [], [], [], []
     for k in range(len(d.gt_t)):
         if d.gt_t[k] < d.gt_t[0] + 1.0:
@@ -75,6 +77,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--frames", type=int, default=25)
     ap.add_argument("--cache", default=".cache/fused")
     ap.add_argument("--mocap", choices=("tune", "report", "all"))
+    ap.add_argument("--radius", type=float, help="the true-joint envelope on cylinders of this radius (m; 0.05: the "
+                                                 "thesis's, the seed's) instead of the tracker's measured ones")
     a = ap.parse_args(argv)
     if a.mocap:
         from cached import cached_variants
@@ -93,10 +97,10 @@ def main(argv: list[str] | None = None) -> int:
         datas = [v[0] for v in cached_variants(seqs, [None], a.cache)]
     else:
         datas = cached(motions_dataset(clips=a.clips), None, a.cache, a.frames)
-    clips = {d.name: clip_rows(d, track_sequence(d, "default")) for d in datas}
+    clips = {d.name: clip_rows(d, track_sequence(d, "default"), a.radius) for d in datas}
     r4 = lambda v: round(float(v), 4)  # noqa: E731
     pts = sum(c["points"] for c in clips.values())
-    out = {"benchmark": "envelope_bench", "set": f"mocap {a.mocap}" if a.mocap else "procedural", "clips": len(clips), "frames_max": a.frames,
+    out = {"benchmark": "envelope_bench", "set": f"mocap {a.mocap}" if a.mocap else "procedural", "clips": len(clips), "frames_max": a.frames, "true_joint_radius": a.radius,
            "containment": r4(np.mean([c["containment"] for c in clips.values()])),
            "worst_containment": r4(min(c["containment"] for c in clips.values())),
            "envelope_radius_mm": round(float(np.mean([c["radius_mm"] for c in clips.values()])), 1),

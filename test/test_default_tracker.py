@@ -179,20 +179,6 @@ def test_builds_without_body_and_fills_optional_fields():
     assert t.frame == 0
 
 
-def test_hand_extension_counts_the_hand_in_line():
-    """``hand_extension`` (off in the default profile): the forearm's points counted on past the
-    wrist, the hand's. With it the tracker still tracks a still person (whose hands are in line
-    with the forearms) and a value out of range is refused."""
-    from fivesix_tracking.tracker.config import TrackerConfigError
-
-    j = pose()
-    r = run(default_true_torso(hand_extension=0.37), [(j, ())] * 6)[-1]
-    err = np.linalg.norm(r.joints[[R_ELBOW, R_WRIST, L_ELBOW, L_WRIST]] - j[[R_ELBOW, R_WRIST, L_ELBOW, L_WRIST]], axis=1)
-    assert np.all(err < 0.05), err
-    with pytest.raises(TrackerConfigError, match="hand_extension"):
-        make_config("default", hand_extension=-0.1)
-
-
 def stacked(right_on_top: bool = True) -> np.ndarray:
     """Thesis action 5: forearms horizontal and stacked in front of the chest, each hand at the
     other arm's elbow (joints in the body frame, as synth/actions.py builds them)."""

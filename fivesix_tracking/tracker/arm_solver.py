@@ -273,13 +273,9 @@ class ArmSolver:
 
     def _forearm_scores(self, fr: ArmFrame, S: np.ndarray, E: np.ndarray, W: np.ndarray, other: dict | None) -> np.ndarray:
         """Scores of forearms E[i] -> W[i]: their points not inside their own upper arm S -> E[i],
-        less up to ``overlap_penalty`` of them when they interpenetrate the other arm's forearm.
-        With ``hand_extension`` h the counted cylinder goes on past the wrist for h forearm
-        lengths (the hand, in line with the forearm: its points the forearm's evidence; off by
-        default, see ``TrackerConfig``)."""
+        less up to ``overlap_penalty`` of them when they interpenetrate the other arm's forearm."""
         c = self.config
-        end = W + c.hand_extension * (W - E) if c.hand_extension > 0 else W
-        cnt = fr.grid.count(E, end, fr.r_f, S, E, fr.r_u * c.own_exclusion, n_seg=self._bins, use_mask=c.exclusion)
+        cnt = fr.grid.count(E, W, fr.r_f, S, E, fr.r_u * c.own_exclusion, n_seg=self._bins, use_mask=c.exclusion)
         sc = self._score(cnt)
         if other is not None and c.overlap_penalty > 0 and other["present_w"]:
             d = segment_distance(E, W, other["E"], other["W"])

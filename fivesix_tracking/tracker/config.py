@@ -87,11 +87,6 @@ class TrackerConfig:
     refine_sigmas: tuple[float, ...] = (0.08, 0.04, 0.02)  # ... these sizes (rad), one per round
     max_flexion_deg: float = 140.0  # the forearm at most this far from the upper arm's direction
     own_exclusion: float = 1.3  # a forearm does not count points within this many upper-arm radii of its upper arm
-    # a forearm's points counted this many forearm lengths past the wrist (the hand; 0: none). Tried
-    # for the default at 0.37 (half a hand: 0.108 / 0.146 of the height, Drillis & Contini) and
-    # 0.74 (all of it), issue 11 tune halves: 0.37 helped the folded and raised arms but lost the
-    # bow's recovery (README h7-arms), so it stays off
-    hand_extension: float = 0.0
     bins: int = 3  # inner points counted in this many bins along a bone (for empty_penalty)
     empty_penalty: float = 0.0  # a hypothesis loses this share of its points per empty share of bins
     exclusion: bool = True  # the second arm counts only points the first did not claim
@@ -206,7 +201,6 @@ class TrackerConfig:
         number("max_flexion_deg", 0.0, 180.0, strict_lo=True)
         number("empty_penalty", 0.0, 1.0)
         number("claim_radius", 0.0, 5.0)
-        number("hand_extension", 0.0, 2.0)
         number("own_exclusion", 0.0, 5.0)
         number("torso_margin", -0.1, 0.1)
         number("trunk_top", -0.2, 0.2)
