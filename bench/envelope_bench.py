@@ -62,7 +62,7 @@ def clip_rows(d, out, radius: float | None = None) -> dict:
         names.append(place_and_distance(pts.astype(float), labs, j)[0])
         inside_all.append(inside)
     nm, inside = np.concatenate(names), np.concatenate(inside_all)
-    return {"containment": float(np.mean([x.inside for x in rows])), "radius_mm": 1000 * float(np.mean([x.radius for x in rows])),
+    return {"containment": float(np.mean([x.inside for x in rows])), "radius_mm": 1000 * float(np.nanmean([x.radius for x in rows])),
             "true_containment": float(np.mean(ins)), "true_radius_mm": 1000 * float(np.mean(rad)),
             "radii_mm": [round(1000 * x, 1) for x in radii],
             "outside": {limb: int((~inside[nm == limb]).sum()) for limb in ("upper", "forearm", "hand")},
@@ -103,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
     out = {"benchmark": "envelope_bench", "set": f"mocap {a.mocap}" if a.mocap else "procedural", "clips": len(clips), "frames_max": a.frames, "true_joint_radius": a.radius,
            "containment": r4(np.mean([c["containment"] for c in clips.values()])),
            "worst_containment": r4(min(c["containment"] for c in clips.values())),
-           "envelope_radius_mm": round(float(np.mean([c["radius_mm"] for c in clips.values()])), 1),
+           "envelope_radius_mm": round(float(np.nanmean([c["radius_mm"] for c in clips.values()])), 1),
            "true_joints": {"containment": r4(np.mean([c["true_containment"] for c in clips.values()])),
                            "worst": r4(min(c["true_containment"] for c in clips.values())),
                            "envelope_radius_mm": round(float(np.mean([c["true_radius_mm"] for c in clips.values()])), 1),
