@@ -220,6 +220,48 @@ def test_a_trunk_bent_sideways_tilts_the_shoulders(roll_deg):
     assert abs(s0.roll) < math.radians(2.0)
 
 
+def _bowed(points: np.ndarray, H: float, lean: float) -> np.ndarray:
+    """``points`` (N, 3) of a person facing +X with everything above the hips turned forward by
+    ``lean`` about the hip pivot (the legs stay): a bow."""
+    p = np.asarray(points, dtype=float).copy()
+    up = p[:, 2] > HIP_FRACTION * H
+    d = p[up] - np.array([0.0, 0.0, HIP_FRACTION * H])
+    c, s = math.cos(lean), math.sin(lean)
+    p[up] = np.array([0.0, 0.0, HIP_FRACTION * H]) + np.stack([c * d[:, 0] + s * d[:, 2], d[:, 1],
+                                                               -s * d[:, 0] + c * d[:, 2]], axis=1)
+    return p
+
+
+@pytest.mark.parametrize("lean_deg,upright_frames", [(35.0, 4), (45.0, 4), (45.0, 10)])
+def test_a_fast_bow_keeps_the_height_and_the_yaw(lean_deg, upright_frames):
+    # issue 11 (the mocap's `call` clips): a person bows 25-45 degrees within 0.2-0.4 s, faster
+    # than the lean's track follows; the head left its column (the upper back's top was taken for
+    # the head's: the height shrank by 30 cm and the chest fell to the hips), and the horizontal
+    # chest section of a trunk bent that far is deeper than wide (its long axis turned the yaw)
+    H, sw = 1.75, 0.38
+    j = body_joints(H, sw, pose="down")
+    upright = body_cloud(j, H)
+    T = be.TorsoTracker()
+    t = 0
+    for _ in range(upright_frames):  # 4: the height still measured; 10: frozen
+        s = T.update(upright, t)
+        t += 200_000_000
+    assert s is not None and abs(s.height - H) < 0.04
+    lean = math.radians(lean_deg)
+    jb = _bowed(j, H, lean)
+    bowed = _bowed(upright, H, lean).astype(np.float32)
+    for _ in range(3):
+        s = T.update(bowed, t)
+        t += 200_000_000
+        assert s is not None
+        assert abs(s.height - H) < 0.04  # not a shorter person
+        assert math.degrees(abs(_yaw_err(s.yaw, 0.0))) < 15.0  # nor one turned sideways
+    assert np.linalg.norm(s.chest - jb[CHEST]) < 0.07
+    assert math.degrees(s.lean) > 0.6 * lean_deg  # the lean's track follows (smoothed)
+    for k, v in ((R_SHOULDER, s.right_shoulder), (L_SHOULDER, s.left_shoulder)):
+        assert np.linalg.norm(v - jb[k]) < 0.10, k
+
+
 def test_a_round_section_keeps_the_yaw_still():
     # a round chest section is mirror-symmetric about every line: the yaw must come from the
     # shoulders, not walk off frame after frame (issue 11: a person standing still turned round)

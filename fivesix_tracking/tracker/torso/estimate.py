@@ -82,6 +82,28 @@ class EstimatorSettings:
     # the head centre's own scatter (m): a bend smaller than that is not measured
     roll_yaw_sd: float = math.radians(8.0)
     roll_head_sd: float = 0.015
+    # the head of a trunk bent forward (issue 11: the mocap's `call` and `bow` people bow 25-50
+    # degrees within 0.2-0.4 s, faster than the lean's track follows; the head left its column, the
+    # upper back's top was taken for it and the height shrank by 30 cm): when the head column's
+    # top lies more than ``lean_drop`` below the top the prior's height and lean make, the column
+    # is searched again without the tracked arms' points, then the head along the arc the upper
+    # body sweeps about the hip (a rigid trunk flexing at the hip and the lumbar spine, up to
+    # ``lean_limits``' 50 degrees; hip flexion alone reaches 120, thoracolumbar flexion 80, AAOS /
+    # Norkin & White): the lean whose head centre holds the most points within
+    # ``lean_head_ball`` (a head is about 0.19 m long, 0.15 m wide: Winter), ``lean_step`` apart
+    lean_search: bool = True
+    lean_drop: float = 0.05
+    lean_step: float = math.radians(5.0)
+    lean_head_ball: float = 0.12
+    # the chest section fitted across the trunk's axis, not the level's, from this lean on (the
+    # stretch, 1 / cos(lean), is 6% there: less than a trunk's own aspect varies; the lean's
+    # estimate is a few degrees off, and a nearly round section must not pass for an elongated one)
+    unlean_section: bool = True
+    unlean_min: float = math.radians(20.0)
+    # bent further than ``unlean_min``, the lean from the head's centre over the section measured
+    # in height (the head's top less a head), not along the upright axis's length (that is the
+    # same upright; bowing 45 degrees, it put the section's guess 20 cm behind the trunk)
+    vertical_rise: bool = True
 
 
 DEFAULT_SETTINGS = EstimatorSettings()
@@ -334,6 +356,29 @@ def estimate_torso(cloud: np.ndarray, prior: TorsoState | None = None, arm_point
         top, hxy, n_head, z_lo, z_hi = _head_column(P, float(hc[0]), float(hc[1]), True,
                                                     st.head_column_radius ** 2, st.head_radius ** 2, z_cap,
                                                     st.head_depth)
+        dropped = st.lean_search and np.isfinite(prior.height) and \
+            top < HIP_FRACTION * prior.height + (1.0 - HIP_FRACTION) * prior.height * tilt0 - st.lean_drop
+        PH = P
+        if dropped and arm.any() and np.count_nonzero(~arm) >= 100:
+            # the head's top is not where it was: the tracked arms' points are not the head's
+            # (bowing, the hands come near it)
+            PH = np.ascontiguousarray(P[~arm])
+            top, hxy, n_head, _, _ = _head_column(PH, float(hc[0]), float(hc[1]), True, st.head_column_radius ** 2,
+                                                  st.head_radius ** 2, z_cap, st.head_depth)
+        bent = _bent_head(P, arm, prior, top, lean0, roll0, st) if dropped else None
+        if bent is not None:
+            lam, hc2, cap2 = bent
+            top2, hxy2, n2, _, _ = _head_column(PH, float(hc2[0]), float(hc2[1]), True, st.head_radius ** 2,
+                                                st.head_radius ** 2, cap2, st.head_depth)
+            if n2 >= 10 and top2 > top - 0.03:
+                # bent forward (a bow): the slices below the head follow the lean the head's place
+                # gives; a head that left its column (the top it found was the upper back) is
+                # taken where the lean puts it
+                if top2 > top + st.lean_drop:
+                    top, hxy, n_head = top2, hxy2, n2
+                lean0 = lam
+                tilt0 = math.cos(lean0) * math.cos(roll0)
+                diag["bent_lean"] = lam
     elif st.trunk_column:
         zs = P[:, 2]
         z_top = float(zs.max())
@@ -368,15 +413,27 @@ def estimate_torso(cloud: np.ndarray, prior: TorsoState | None = None, arm_point
     # head is found even when the prior lags (a walk), the section only near its centre
     f_p = _axes(prior.yaw, 0.0)[0][:2] if prior is not None else np.zeros(2)
     l_p = np.array([-f_p[1], f_p[0]])
-    c0 = hxy - (head_up - (b_mid - hip_z)) * (math.tan(lean0) * f_p - math.tan(roll0) * l_p)
+    # the head's centre above the section's level: upright, head_up - (b_mid - hip_z); bowed, one
+    # head (1 - HEAD_FRACTION of the height) below its top along the upper body's axis (the axis's
+    # length overstates it by 1 / cos(lean) and put the section's guess behind the trunk)
+    bowed = st.vertical_rise and lean0 > st.unlean_min
+    rise = max(top - (1.0 - HEAD_FRACTION) * H * tilt0 - b_mid if bowed else head_up - (b_mid - hip_z), 0.2)
+    c0 = hxy - rise * (math.tan(lean0) * f_p - math.tan(roll0) * l_p)
     # the arms are outside the torso: its innermost surface needs no arm mask (a mask from the
     # last frame, dilated, would take bites out of the chest where the arms were)
     sl = _slice(P, arm, b_lo, b_hi, float(c0[0]), float(c0[1]), st.max_slice_radius ** 2, True)
-    ell = torso_section(xy[sl] - c0) if len(sl) >= 30 else None
+    # a horizontal slice of a trunk leaning forward is stretched along the facing by 1 / cos(lean)
+    # (a bow of 45 degrees makes a trunk deeper than wide: its long axis turned the yaw 90 degrees,
+    # issue 11's `call` clips): the section is fitted with its forward extent shrunk back to the
+    # trunk's own cross-section, the yaws and the centre taken back to the workcell afterwards
+    cl = math.cos(lean0) if prior is not None and st.unlean_section and lean0 > st.unlean_min else 1.0
+    yaw_p = prior.yaw if prior is not None else 0.0
+    sq = xy[sl] - c0
+    ell = torso_section(_shrink(sq, f_p, cl) if cl < 1.0 else sq) if len(sl) >= 30 else None
     conf = 1.0
     yaw_line = None
     if ell is not None:
-        centre = c0 + ell.centre
+        centre = c0 + _shrink(ell.centre, f_p, 1.0 / cl)
         major = ell.axes[0]
         yaw_e = math.atan2(-major[0], major[1]) % math.pi  # major = left: forward = left x up
         # a section that may overrule: elongated as a trunk is (not more: a corrupt one), with
@@ -396,7 +453,7 @@ def estimate_torso(cloud: np.ndarray, prior: TorsoState | None = None, arm_point
             if _depth_exceeds_width(ell.inner, yaw_line, 1.0 if prior is None or overruled else 1.25):
                 # a section is mirror-symmetric about both its axes: the sagittal one is the short one
                 yaw_line, shift, share = sagittal_yaw(ell.inner, yaw_line + 0.5 * math.pi, math.radians(12.0))
-            centre = centre + shift * np.array([-math.sin(yaw_line), math.cos(yaw_line)])
+            centre = centre + _shrink(shift * np.array([-math.sin(yaw_line), math.cos(yaw_line)]), f_p, 1.0 / cl)
             conf *= float(np.clip(share / 0.6, 0.3, 1.0))
             diag.update(sagittal=(yaw_line, shift, share), ellipse_yaw=yaw_e)
             if st.ellipse_aspect <= ell.aspect <= st.max_aspect and _line_gap(yaw_line, yaw_e) > st.sagittal_gap:
@@ -405,6 +462,8 @@ def estimate_torso(cloud: np.ndarray, prior: TorsoState | None = None, arm_point
                 yaw_line = yaw_e if abs(wrap_angle(yaw_e - yaw_line)) < 0.5 * math.pi else yaw_e + math.pi
         elif ell.aspect >= st.min_aspect:
             yaw_line = yaw_e
+        if yaw_line is not None and cl < 1.0:
+            yaw_line = _unshrink_yaw(yaw_line, yaw_p, cl)
         conf *= float(np.clip(ell.coverage / 0.7, 0.3, 1.0))
     else:
         centre = c0.copy()
@@ -439,7 +498,7 @@ def estimate_torso(cloud: np.ndarray, prior: TorsoState | None = None, arm_point
     # --- lean: the head centre ahead of the chest's section ----------------------------------------
     if ell is not None:
         hxy_c = hxy + st.head_back_offset * f0
-        lean = math.atan2(float((hxy_c - centre) @ f0), max(head_up - (b_mid - hip_z), 0.2))
+        lean = math.atan2(float((hxy_c - centre) @ f0), rise)
         lean = float(np.clip(lean, *st.lean_limits))
     else:
         lean = lean0  # the centre came from the head: no lean to measure
@@ -508,6 +567,67 @@ def estimate_torso(cloud: np.ndarray, prior: TorsoState | None = None, arm_point
     diag["roll"] = roll
     return TorsoState.from_pose(chest, yaw, lean, H, sw, confidence=float(np.clip(conf, 0.0, 1.0)),
                                 half_width=float(hw), half_depth=float(hd), dims_frozen=frozen, roll=roll, **kw)
+
+
+def _shrink(q: np.ndarray, f: np.ndarray, k: float) -> np.ndarray:
+    """Points ``q`` (..., 2) with their component along the unit ``f`` (2,) scaled by ``k``."""
+    q = np.asarray(q, dtype=np.float64)
+    return q + (k - 1.0) * (q @ f)[..., None] * f
+
+
+def _unshrink_yaw(yaw: float, yaw_f: float, k: float) -> float:
+    """The direction ``yaw`` of a plane shrunk by ``k`` along ``yaw_f`` (:func:`_shrink`) back
+    in the plane itself (a line stays a line: mod pi is kept)."""
+    d = yaw - yaw_f
+    return yaw_f + math.atan2(math.sin(d), math.cos(d) / k)
+
+
+def _bent_head(P: np.ndarray, arm: np.ndarray, prior: TorsoState, top: float, lean0: float, roll0: float,
+               st: EstimatorSettings) -> tuple[float, np.ndarray, float] | None:
+    """Where the head of a trunk bent further forward than ``lean0`` (the prior's lean) is, when
+    the head column's ``top`` lies more than ``lean_drop`` below the top the prior's height and
+    lean make: per lean from ``lean0`` on to the limit (``lean_step``), the head centre on the
+    upper body's axis about the hip pivot (the prior's chest less its lean, placed along the facing
+    by the median of the hips' slice), scored by the points
+    (not the tracked arms') within ``lean_head_ball`` of it; the best lean beyond ``lean0``.
+    Returns (lean, the head column's centre (2,), the cap on its top) or None (no drop, or the
+    head not found further forward)."""
+    H = float(prior.height)
+    if not np.isfinite(H):
+        return None
+    f = _axes(prior.yaw, 0.0)[0]
+    tilt0 = math.cos(lean0) * math.cos(roll0)
+    hip_z = HIP_FRACTION * H
+    if top >= hip_z + (1.0 - HIP_FRACTION) * H * tilt0 - st.lean_drop:
+        return None
+    u0 = _axes(prior.yaw, lean0)[2]
+    pivot = np.asarray(prior.chest, float) - (CHEST_FRACTION - HIP_FRACTION) * H * u0
+    pivot[2] = hip_z
+    # the hips do not move in a bow, the track's chest and lean do (smoothed apart, they disagree
+    # while the lean changes fast): the pivot's place along the facing from the hips' slice
+    d = P[:, :2] - pivot[:2]
+    hips = (np.abs(P[:, 2] - hip_z) < 0.05) & (np.einsum("ij,ij->i", d, d) < 0.35 ** 2)
+    if np.count_nonzero(hips) >= 30:
+        pivot[:2] += float(np.median(d[hips] @ f[:2])) * f[:2]
+    leans = np.arange(lean0, st.lean_limits[1] + 1e-9, st.lean_step)
+    if len(leans) < 2:
+        return None
+    rh = (HEAD_FRACTION - HIP_FRACTION) * H
+    C = pivot + rh * (np.sin(leans)[:, None] * f + np.cos(leans)[:, None] * np.array([0.0, 0.0, 1.0]))
+    Q = P[~arm] if arm.any() else P
+    lo = C.min(axis=0) - st.lean_head_ball
+    hi = C.max(axis=0) + st.lean_head_ball
+    Q = Q[np.all((Q >= lo) & (Q <= hi), axis=1)]
+    if len(Q) < 20:
+        return None
+    d2 = np.sum((Q[None, :, :] - C[:, None, :]) ** 2, axis=2)
+    counts = np.count_nonzero(d2 < st.lean_head_ball ** 2, axis=1)
+    k = int(np.argmax(counts))
+    if k == 0 or counts[k] < 30:
+        return None
+    lam = float(leans[k])
+    cap = hip_z + (1.0 - HIP_FRACTION) * H * math.cos(lam) + (st.head_cap if st.head_cap is not None else 0.10)
+    return lam, C[k, :2].copy(), cap
 
 
 def _shoulder_top(P: np.ndarray, c_sh: np.ndarray, yaw: float, sh_z: float, top: float, half_sw: float,
