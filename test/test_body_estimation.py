@@ -241,7 +241,9 @@ def test_a_fast_bow_keeps_the_height_and_the_yaw(lean_deg, upright_frames):
     H, sw = 1.75, 0.38
     j = body_joints(H, sw, pose="down")
     upright = body_cloud(j, H)
-    T = be.TorsoTracker()
+    from fivesix_tracking.tracker.torso.estimate import BOW_SETTINGS
+
+    T = be.TorsoTracker(BOW_SETTINGS)
     t = 0
     for _ in range(upright_frames):  # 4: the height still measured; 10: frozen
         s = T.update(upright, t)
