@@ -46,6 +46,17 @@ def warm_up_segmentation(config=None) -> None:
         bg.set_background(e)
         bg.segment(d)
         bg.segment(d, c)
+        roi = PersonSegmenter(base, intr, "colour")  # the region of interest of the next frame
+        roi.segment(d, c, stamp_ns=0)
+        roi.segment(d, c, stamp_ns=33_333_333)
+    # a window's robot reach box is a view of the camera's rays (not contiguous)
+    from .detection.region_growing import Zone, grow_region
+
+    z = Zone.make(intr, np.eye(4), ((-5.0, 5.0), (-5.0, 5.0), (0.0, 5.0)))
+    seed = np.zeros((H - 20, W - 20), np.uint8)
+    seed[5:10, 330:340] = 255
+    grow_region(np.ascontiguousarray(depth[10:-10, 10:-10]), seed, None, zone=Zone(z.rays[10:-10, 10:-10], z.origin,
+                                                                                  z.bounds))
 
 
 def _person_cloud(n: int) -> np.ndarray:

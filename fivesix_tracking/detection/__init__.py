@@ -19,10 +19,10 @@ Scoring against the synthetic workcell's ground truth is beside the evaluation, 
 """
 
 from .config import (BackgroundConfig, ColourConfig, DetectionConfig, DetectionConfigError, DetectionError,
-                     GrowingConfig, HSVRange, PointsConfig, RobotConfig)
+                     GrowingConfig, HSVRange, PointsConfig, RobotConfig, RoiConfig)
 from .segmenter import PersonSegmenter, SegmentationResult
 
 __all__ = [
     "BackgroundConfig", "ColourConfig", "DetectionConfig", "DetectionConfigError", "DetectionError",
-    "GrowingConfig", "HSVRange", "PointsConfig", "RobotConfig", "PersonSegmenter", "SegmentationResult",
+    "GrowingConfig", "HSVRange", "PointsConfig", "RobotConfig", "RoiConfig", "PersonSegmenter", "SegmentationResult",
 ]

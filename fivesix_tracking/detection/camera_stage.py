@@ -50,12 +50,13 @@ class SyncedFrame:
     segmenter: PersonSegmenter
 
     def segment(self) -> SegmentationResult:
-        """:meth:`PersonSegmenter.segment` of this frame.
+        """:meth:`PersonSegmenter.segment` of this frame (with its stamp: the segmenter's region
+        of interest around the last frame's masks grows with the time since it).
 
         Raises:
             DetectionError: input that cannot be a Kinect frame (as the segmenter does).
         """
-        return self.segmenter.segment(self.depth, self.colour, self.points)
+        return self.segmenter.segment(self.depth, self.colour, self.points, stamp_ns=self.stamp_ns)
 
 
 class CameraStage:

@@ -407,6 +407,35 @@ def check_colour(colour: np.ndarray, shape: tuple[int, int] | None = None) -> np
     return np.ascontiguousarray(colour)
 
 
+@njit(cache=True)
+def _first_last_coloured(bgr):
+    """The first and one-past-last row of ``bgr`` with a pixel that is not black (0, 0: none),
+    scanning from the top and from the bottom (the black strips are a few rows)."""
+    H, W, _ = bgr.shape
+    r0 = -1
+    for y in range(H):
+        for x in range(W):
+            if bgr[y, x, 0] != 0 or bgr[y, x, 1] != 0 or bgr[y, x, 2] != 0:
+                r0 = y
+                break
+        if r0 >= 0:
+            break
+    if r0 < 0:
+        return 0, 0
+    for y in range(H - 1, r0 - 1, -1):
+        for x in range(W):
+            if bgr[y, x, 0] != 0 or bgr[y, x, 1] != 0 or bgr[y, x, 2] != 0:
+                return r0, y + 1
+    return r0, r0 + 1
+
+
+def image_coloured_span(bgr: np.ndarray) -> tuple[int, int]:
+    """The rows [first, last + 1) of a bgr8 image with any colour, (0, 0) for none: what
+    :func:`hsv_masks`'s rows give to :func:`coloured_row_span`, without the pass over the image."""
+    r0, r1 = _first_last_coloured(check_colour(bgr))
+    return int(r0), int(r1)
+
+
 def coloured_row_span(rows: np.ndarray) -> tuple[int, int]:
     """The rows [first, last + 1) flagged in ``rows`` (bool per image row), (0, 0) for none."""
     idx = np.flatnonzero(rows)
@@ -416,15 +445,17 @@ def coloured_row_span(rows: np.ndarray) -> tuple[int, int]:
 
 
 def colour_seeds(colour: np.ndarray, cfg: ColourConfig = ColourConfig(), depth: np.ndarray | None = None,
-                 rays: tuple | None = None, gate: SeedGate | None = None) -> ColourSeeds:
+                 rays: tuple | None = None, gate: SeedGate | None = None,
+                 span: tuple[int, int] | None = None) -> ColourSeeds:
     """Seed mask (gown blob + glove blobs) and table mask of one registered bgr8 image.
 
     With ``depth`` and ``rays`` (points._rays of the intrinsics), blobs are split at depth jumps
     of ``cfg.split_depth_mm`` and gown pieces within ``cfg.gown_join_m`` of the largest kept; with
     a ``gate`` (extrinsics + ``cfg.seed_zone``) only blobs whose 3D centroid is inside the zone
-    compete for "largest"."""
+    compete for "largest". ``span``: the rows with colour, if the caller knows them (a window of
+    the image: the whole image's span in the window's rows)."""
     masks, rows, boxes = hsv_masks(colour, [cfg.gown, cfg.glove, cfg.table], with_bbox=True)
-    span = coloured_row_span(rows)
+    span = coloured_row_span(rows) if span is None else span
     if span[1] <= span[0]:
         z = np.zeros(masks.shape[1:], dtype=np.uint8)
         return ColourSeeds(z, z.copy(), z.copy(), z.copy(), span)

@@ -261,6 +261,32 @@ class PointsConfig:
     workcell_box: tuple[tuple[float, float], tuple[float, float], tuple[float, float]] | None = PERSON_ZONE
 
 
+@dataclass(frozen=True)
+class RoiConfig:
+    """Segmentation that uses the previous frame (issue 14; colour mode only).
+
+    A frame is segmented inside a region of interest: the last result's person box and robot
+    box, each grown by the most a point can move in the frame interval (``max_speed_mps`` times
+    the time since the last frame, projected at the nearest depth the last mask had) plus
+    ``pad_px``, together with the robot's seed box. The same steps run on that window of the
+    images as on the whole frame (the same result while the person and the robot stay inside
+    it). A full-frame pass instead: the first frame, every ``full_every``-th frame, after a gap
+    of more than ``max_dt_s`` (or a stamp going back), when the window would cover more than
+    ``max_fraction`` of the image, and again on the same frame when the window's result comes
+    within ``edge_px`` of the window's edge (the person or the robot may be leaving it) or finds
+    no person. ``enabled`` false: every frame is a full-frame pass (the thesis).
+    """
+
+    enabled: bool = True
+    max_speed_mps: float = 2.5  # faster than the 5six wrists (about 1.6 m/s) and the robot
+    pad_px: int = 10  # more than edge_px: a person who does not move stays inside
+    edge_px: int = 8  # beyond the table exclusion's reach from an edge (its opening and dilation)
+    full_every: int = 15  # a full-frame pass at least every this many frames (0.5 s at 30 Hz)
+    max_dt_s: float = 0.5
+    max_fraction: float = 0.65  # a larger window costs about what the whole frame does (its copies)
+    default_dt_s: float = 0.2  # the frame interval when the frames carry no stamps
+
+
 # Defaults per camera of the default rig (synth.rig.DEFAULT_RIG): near cameras 100 mm, far 50 mm
 # (thesis 3.2.1.2); the robot seed boxes are where the robot's first link (3, 4) or its second
 # link (1, 2: the base is above their view) always crosses the top rows, in front of walls
@@ -335,6 +361,7 @@ class DetectionConfig:
     background: BackgroundConfig = field(default_factory=BackgroundConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)
     points: PointsConfig = field(default_factory=PointsConfig)
+    roi: RoiConfig = field(default_factory=RoiConfig)
 
     @staticmethod
     def for_camera(name: str, mode: str = "colour", near: bool | None = None,
@@ -381,7 +408,8 @@ class DetectionConfig:
         whose message starts with the full key (``key`` is its prefix).
         """
         base = base if base is not None else DetectionConfig()
-        d = _mapping(key, _undot(key, d or {}), ("mode", "colour", "growing", "background", "robot", "points"))
+        d = _mapping(key, _undot(key, d or {}), ("mode", "colour", "growing", "background", "robot", "points",
+                                                         "roi"))
         mode = d.get("mode", base.mode)
         if mode not in MODES:
             _fail(f"{key}.mode", "'colour' or 'background'", mode)
@@ -392,6 +420,7 @@ class DetectionConfig:
             background=_parse_background(f"{key}.background", d.get("background", {}), base.background),
             robot=_parse_robot(f"{key}.robot", d.get("robot", {}), base.robot),
             points=_parse_points(f"{key}.points", d.get("points", {}), base.points),
+            roi=_parse_roi(f"{key}.roi", d.get("roi", {}), base.roi),
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -580,4 +609,19 @@ def _parse_points(key: str, d: Any, b: PointsConfig) -> PointsConfig:
         max_depth_mm=hi,
         max_distance_from_centre_m=_float(f"{key}.max_distance_from_centre_m", g("max_distance_from_centre_m"), 0.0),
         workcell_box=box,
+    )
+
+
+def _parse_roi(key: str, d: Any, b: RoiConfig) -> RoiConfig:
+    d = _mapping(key, d, _names(RoiConfig))
+    g = lambda n: d.get(n, getattr(b, n))  # noqa: E731
+    return RoiConfig(
+        enabled=_bool(f"{key}.enabled", g("enabled")),
+        max_speed_mps=_float(f"{key}.max_speed_mps", g("max_speed_mps"), 0.0, 100.0),
+        pad_px=_int(f"{key}.pad_px", g("pad_px"), 0, 10000),
+        edge_px=_int(f"{key}.edge_px", g("edge_px"), 0, 10000),
+        full_every=_int(f"{key}.full_every", g("full_every"), 1, 1_000_000),
+        max_dt_s=_float(f"{key}.max_dt_s", g("max_dt_s"), 0.0, 1000.0, lo_open=True),
+        max_fraction=_float(f"{key}.max_fraction", g("max_fraction"), 0.0, 1.0, lo_open=True),
+        default_dt_s=_float(f"{key}.default_dt_s", g("default_dt_s"), 0.0, 1000.0, lo_open=True),
     )

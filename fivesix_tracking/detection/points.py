@@ -72,12 +72,14 @@ def check_intrinsics(intr: Intrinsics, shape: tuple[int, int]) -> None:
 
 def mask_to_points(mask: np.ndarray, depth: np.ndarray, intr: Intrinsics, min_depth_mm: int = 1,
                    max_depth_mm: int = 65535, T_world_cam: np.ndarray | None = None, box=None,
-                   window: tuple[int, int, int, int] | None = None) -> np.ndarray:
+                   window: tuple[int, int, int, int] | None = None, rays: tuple | None = None) -> np.ndarray:
     """(N, 3) float32 camera-frame points (m) of the mask's pixels with depth in range; with
     ``T_world_cam`` and a workcell-frame ``box`` ((x0,x1),(y0,y1),(z0,z1)) only those inside it
     (in the same pass: what :func:`filter_points` does first). ``window``: a pixel box
     (x, y, w, h) holding all of the mask's pixels, if known (scanned instead of the mask's
-    bounding box: the same points in the same raster order)."""
+    bounding box: the same points in the same raster order). ``rays``: the (W,), (H,) ray
+    factors to use instead of ``intr``'s (a window of the image: its slices of the whole
+    image's, so the points are bit for bit the whole image's)."""
     if not isinstance(depth, np.ndarray) or depth.ndim != 2 or depth.dtype != np.uint16:
         raise DetectionError(f"depth must be an (H, W) uint16 array, got {getattr(depth, 'dtype', type(depth))} "
                              f"{getattr(depth, 'shape', '')}")
@@ -88,7 +90,7 @@ def mask_to_points(mask: np.ndarray, depth: np.ndarray, intr: Intrinsics, min_de
     if mask.dtype != np.uint8:
         mask = mask.astype(bool).astype(np.uint8)
     mask = np.ascontiguousarray(mask)
-    ru, rv = _rays(intr)
+    ru, rv = _rays(intr) if rays is None else rays
     x, y, w, h = cv2.boundingRect(mask) if window is None else window
     R, t, b, use = _box_args(T_world_cam, box)
     return _deproject_mask(mask, np.ascontiguousarray(depth), ru, rv, int(min_depth_mm), int(max_depth_mm),

@@ -28,12 +28,13 @@ import numpy as np
 
 from ..camera import Intrinsics
 from .background import BackgroundModel
-from .colour import SeedGate, check_colour, colour_seeds
+from .colour import SeedGate, check_colour, colour_seeds, image_coloured_span
 from .config import MODES, DetectionConfig, DetectionError, derived_robot_seed
 from .masks import dilate
 from .points import _rays, check_intrinsics, filter_points, floor_limit_mm, mask_to_points, organised_to_points
 from .region_growing import Zone, check_depth, grow_from_colour, table_exclusion
 from .robot import segment_robot
+from .roi import RoiTracker, _Geometry, _paste
 
 STATUS_OK = "ok"
 STATUS_NO_COLOUR = "no_colour"  # colour mode, the colour image is all black
@@ -114,6 +115,12 @@ class PersonSegmenter:
             if config.robot.zone is not None:
                 self._robot_zone = Zone.make(intrinsics, self.T_world_cam, config.robot.zone)
         self.background = BackgroundModel(config.background, self.shape)
+        self._geometry = _Geometry(self.shape, intrinsics, _rays(intrinsics), self._floor, self._table_top,
+                                   self._robot_zone, self.config.robot, True)
+        self.roi = RoiTracker(self.config.roi, self.shape, intrinsics, self.config.robot.seed_box)
+        #: how many frames were segmented in a window, on the whole image, and again on the whole
+        #: image after the window's result came to its edge
+        self.roi_counts = {"window": 0, "full": 0, "fallback": 0}
 
     # -- background mode ---------------------------------------------------------------------
     def set_background(self, empty_depth: np.ndarray) -> None:
@@ -121,19 +128,68 @@ class PersonSegmenter:
         self.background.set(empty_depth)
 
     def reset(self) -> None:
-        """Forget the background model (it is learnt again from the next frames)."""
+        """Forget the background model (it is learnt again from the next frames) and the last
+        frame's masks (the next frame is a full-frame pass)."""
         self.background.reset()
+        self.roi.reset()
 
     # -- the per-frame call --------------------------------------------------------------------
     def segment(self, depth: np.ndarray, colour: np.ndarray | None = None,
-                organised_points: np.ndarray | None = None) -> SegmentationResult:
+                organised_points: np.ndarray | None = None, stamp_ns: int | None = None) -> SegmentationResult:
         """Segment one synced frame: depth (H, W) uint16 mm, colour (H, W, 3) bgr8 registered to
-        depth (colour mode only), optionally the organised (H, W, 3) cloud to take points from."""
+        depth (colour mode only), optionally the organised (H, W, 3) cloud to take points from.
+        ``stamp_ns``: the frame's stamp, for the region of interest around the last frame's
+        masks (:class:`~.config.RoiConfig`; without stamps the frames are taken
+        ``roi.default_dt_s`` apart). ``info['roi']`` says how the frame was segmented:
+        ``full``, ``window`` or ``fallback`` (the window's result came to its edge or had no
+        person: the whole frame again)."""
         depth = check_depth(depth, self.shape)
         if organised_points is not None:
             op = np.asarray(organised_points)
             if op.ndim != 3 or op.shape[:2] != self.shape or op.shape[2] < 3:
                 raise DetectionError(f"organised points must be {self.shape + (3,)}, got {op.shape}")
+        if self.mode != "colour" or not self.config.roi.enabled:
+            self.roi_counts["full"] += 1
+            return self._segment(depth, colour, organised_points, self._geometry)
+        if colour is None:
+            raise DetectionError("colour mode needs the registered colour image")
+        colour = check_colour(colour, self.shape)
+        span = image_coloured_span(colour)
+        win = self.roi.window(stamp_ns) if span[1] > span[0] else None
+        how = "full"
+        if win is not None:
+            res = self._segment(depth, colour, organised_points, self._geometry.crop(win), span, win)
+            if self.roi.holds(res, win, res.status == STATUS_OK):
+                self.roi.remember(res, stamp_ns, False, True, win)
+                res.info["roi"] = "window"
+                self.roi_counts["window"] += 1
+                return res
+            how = "fallback"
+        res = self._segment(depth, colour, organised_points, self._geometry, span)
+        self.roi.remember(res, stamp_ns, True, res.status == STATUS_OK)
+        res.info["roi"] = how
+        self.roi_counts[how] += 1
+        return res
+
+    def _segment(self, depth, colour, organised_points, g: "_Geometry", span=None,
+                 win: tuple[int, int, int, int] | None = None) -> SegmentationResult:
+        """One frame on the geometry ``g``: the whole image's, or a window's (``win``, x, y, w,
+        h: the images are cut to it here and the masks put back into whole-image ones)."""
+        if win is not None:
+            x, y, w, h = win
+            full_shape = self.shape
+            depth = np.ascontiguousarray(depth[y:y + h, x:x + w])
+            colour = None if colour is None else np.ascontiguousarray(colour[y:y + h, x:x + w])
+            if organised_points is not None:
+                organised_points = np.asarray(organised_points)[y:y + h, x:x + w]
+            if span is not None:  # the whole image's rows with colour, in the window's rows
+                span = (min(max(span[0] - y, 0), h), min(max(span[1] - y, 0), h))
+                span = span if span[1] > span[0] else (0, 0)
+            res = self._segment_core(depth, colour, organised_points, g, span)
+            return _paste(res, win, full_shape)
+        return self._segment_core(depth, colour, organised_points, g, span)
+
+    def _segment_core(self, depth, colour, organised_points, g: "_Geometry", span) -> SegmentationResult:
         cfg = self.config
         info: dict[str, Any] = {}
         saturated = False
@@ -142,23 +198,23 @@ class PersonSegmenter:
         if self.mode == "colour":
             if colour is None:
                 raise DetectionError("colour mode needs the registered colour image")
-            colour = check_colour(colour, self.shape)
+            colour = check_colour(colour, g.shape)
             gate = None
             if self.T_world_cam is not None and cfg.colour.seed_zone is not None:
                 gate = SeedGate(self.T_world_cam, cfg.colour.seed_zone)
-            seeds = colour_seeds(colour, cfg.colour, depth, _rays(self.intrinsics), gate)
-            if not seeds.has_colour:
-                return _empty_result(self.shape, STATUS_NO_COLOUR)
+            seeds = colour_seeds(colour, cfg.colour, depth, g.rays, gate, span)
+            if not seeds.has_colour:  # (a window without colour: no seeds, the whole frame again)
+                return _empty_result(g.shape, STATUS_NO_COLOUR if g.full else STATUS_NO_SEEDS)
             # the robot first, kept off the table and the person's colour
             table_ex = table_exclusion(seeds.table, depth, cfg.growing.table_dilate_px, cfg.growing.table_front_mm,
-                                       self._table_top, bbox=seeds.table_window)
-            robot = segment_robot(depth, cfg.robot, cv2.bitwise_or(table_ex, seeds.seed), self._robot_zone)
+                                       g.table_top, bbox=seeds.table_window)
+            robot = segment_robot(depth, g.robot, cv2.bitwise_or(table_ex, seeds.seed), g.robot_zone)
             robot_excl = (dilate(robot.mask, cfg.robot.remove_dilate_px, bbox=robot.window)
                           if robot.result is not None else None)
             if not seeds.seed.any():
-                z = np.zeros(self.shape, np.uint8)
-                return self._finish(z, z, robot, depth, organised_points, STATUS_NO_SEEDS, False, info)
-            floor = self._floor if cfg.growing.use_floor else None
+                z = np.zeros(g.shape, np.uint8)
+                return self._finish(z, z, robot, depth, organised_points, STATUS_NO_SEEDS, False, info, g=g)
+            floor = g.floor if cfg.growing.use_floor else None
             grow = grow_from_colour(depth, seeds, cfg.growing, floor, robot_excl, table_ex)
             mask, pmask = grow.mask, grow.points_mask
             window = grow.result.bbox  # the seeds' and grown pixels' box: the points mask is inside it
@@ -167,9 +223,9 @@ class PersonSegmenter:
         else:
             if not self.background.ready:
                 self.background.add(depth)
-                return _empty_result(self.shape, STATUS_LEARNING)
-            robot = segment_robot(depth, cfg.robot, None, self._robot_zone)
-            floor = self._floor if cfg.background.use_floor else None
+                return _empty_result(g.shape, STATUS_LEARNING)
+            robot = segment_robot(depth, g.robot, None, g.robot_zone)
+            floor = g.floor if cfg.background.use_floor else None
             mask, raw = self.background.foreground(depth, limit_mm=floor, min_depth_mm=cfg.points.min_depth_mm,
                                                    with_raw=True)  # raw: the pixels for the points
             if robot.result is not None:
@@ -177,28 +233,31 @@ class PersonSegmenter:
                 mask = cv2.bitwise_and(mask, keep_out)
                 raw = cv2.bitwise_and(raw, keep_out)
             pmask = raw if cfg.background.points_before_close else mask
-        return self._finish(mask, pmask, robot, depth, organised_points, None, saturated, info, window)
+        return self._finish(mask, pmask, robot, depth, organised_points, None, saturated, info, window, g)
 
     def _finish(self, mask, pmask, robot, depth, organised_points, status, saturated, info,
-                window=None) -> SegmentationResult:
-        points = self._points(pmask, depth, organised_points, window=window)
-        robot_points = (self._points(robot.mask, depth, organised_points, filter_far=False, window=robot.window)
+                window=None, g: "_Geometry | None" = None) -> SegmentationResult:
+        g = self._geometry if g is None else g
+        points = self._points(pmask, depth, organised_points, window=window, g=g)
+        robot_points = (self._points(robot.mask, depth, organised_points, filter_far=False, window=robot.window, g=g)
                         if robot.result is not None else np.zeros((0, 3), np.float32))
         if status is None:
             status = STATUS_OK if len(points) else STATUS_EMPTY
         return SegmentationResult(mask, points, robot.mask, robot_points, status, saturated, info)
 
     def _points(self, mask: np.ndarray, depth: np.ndarray, organised: np.ndarray | None,
-                filter_far: bool = True, window: tuple[int, int, int, int] | None = None) -> np.ndarray:
+                filter_far: bool = True, window: tuple[int, int, int, int] | None = None,
+                g: "_Geometry | None" = None) -> np.ndarray:
         pc = self.config.points
+        g = self._geometry if g is None else g
         if organised is not None:
             pts = organised_to_points(mask, organised, pc.min_depth_mm * 1e-3, pc.max_depth_mm * 1e-3)
             if filter_far:
                 pts = filter_points(pts, pc, self.T_world_cam)
             return pts
         box = pc.workcell_box if filter_far else None  # the box test inside the deprojection
-        pts = mask_to_points(mask, depth, self.intrinsics, pc.min_depth_mm, pc.max_depth_mm, self.T_world_cam, box,
-                             window)
+        pts = mask_to_points(mask, depth, g.intrinsics, pc.min_depth_mm, pc.max_depth_mm, self.T_world_cam, box,
+                             window, rays=g.rays)
         if filter_far:
             pts = filter_points(pts, pc, None)  # the distance from the centre (the box is done)
         return pts
