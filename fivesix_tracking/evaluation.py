@@ -44,6 +44,9 @@ class SequenceData:
     stage_ms: dict = field(default_factory=dict)
     singles: dict[str, list[np.ndarray]] = field(default_factory=dict)  # camera -> per-set cloud alone
     arm_surface: Any = None  # containment.ArmSurface: the true arm surface per gt frame (None: unknown)
+    # (S,) int64 ns: per set the mean true capture time of its members' depth frames, on the
+    # ground truth's clock (synthetic data; None: unknown, e.g. a bag or an older cache file)
+    set_capture_ns: np.ndarray | None = None
 
     def single_camera(self, camera: str) -> "SequenceData":
         """The same sequence as one camera alone would have seen it (thesis Fig. 4.22-4.24)."""
@@ -54,6 +57,7 @@ class SequenceData:
         return SequenceData(self.name, dict(self.groups), self.fps, self.t0_ns, self.set_stamps[keep],
                             [clouds[i] for i in keep], [(camera,)] * len(keep), self.gt_t, self.gt_stamp,
                             self.gt_joints, self.gt_observed, self.body, self.stage_ms, arm_surface=self.arm_surface)
+        # (the single camera's capture times are not kept: its clouds pair by stamp)
 
 
 def _camera_configs_for(wc) -> list[CameraConfig]:
@@ -87,10 +91,14 @@ def detect_sequence_variants(seq, camera_sets: list, rig=None, detection: dict |
     gt = []
     sets: list[list] = [[] for _ in pipes]
     arms = ArmSurfaceCollector(wc)
+    capture: dict[tuple[str, int], int] = {}  # (camera, depth stamp) -> true capture time (ns)
 
     def frames():
         for f in wc.frames():
             arms.add(f)
+            for c in f.cameras:
+                if c.depth_time is not None and c.capture_t is not None:
+                    capture[(c.camera, c.depth_time.stamp_ns)] = EPOCH_NS + int(round(c.capture_t * 1e9))
             gt.append(WorkcellTruth(f.t, f.stamp_ns, f.joints, f.observed))  # not the images
             if progress:
                 progress(len(gt), seq.n_frames)
@@ -117,8 +125,19 @@ def detect_sequence_variants(seq, camera_sets: list, rig=None, detection: dict |
             gt_observed=np.stack([f.observed for f in gt]) if gt else np.zeros((0, N_JOINTS), bool),
             body=body, stage_ms=stage,
             singles={c: [s.singles.get(c, np.zeros((0, 3), np.float32)) for s in out] for c in pipe.cameras}
-            if singles else {}, arm_surface=surface))
+            if singles else {}, arm_surface=surface, set_capture_ns=_set_capture_ns(out, capture)))
     return datas
+
+
+def _set_capture_ns(sets, capture: dict) -> np.ndarray | None:
+    """Per fused set the mean true capture time of its members (None if one is unknown)."""
+    out = []
+    for s in sets:
+        t = [capture.get((cam, int(st))) for cam, st in s.member_stamps.items()]
+        if not t or any(x is None for x in t):
+            return None
+        out.append((sum(t) + len(t) // 2) // len(t))
+    return np.array(out, dtype=np.int64)
 
 
 def sequence_groups(seq) -> dict:
@@ -195,11 +214,14 @@ class TrackOutput:
     results: list = field(default_factory=list)  # the tracker's TrackResults, in stamp order (envelopes)
 
 
-def track_sequence(data: SequenceData, profile: str = "seed", tracker: Any = None, **overrides: Any) -> TrackOutput:
+def track_sequence(data: SequenceData, profile: str = "seed", tracker: Any = None, pair: str = "capture",
+                   **overrides: Any) -> TrackOutput:
     """Run a tracker over the fused sets and line its outputs up with the ground-truth frames:
-    each ground-truth frame takes the output whose stamp is nearest, within half a period; a
-    frame with none is scored as not estimated. ``tracker``: one built by the caller (of
-    ``profile``'s kind, e.g. with its own torso source), instead of ``build_tracker``'s."""
+    each ground-truth frame takes the output whose set was captured nearest its time, within
+    half a period (``pair='capture'``, when the data knows the sets' capture times; else, and
+    with ``pair='stamp'``, the output whose stamp is nearest); a frame with none is scored as
+    not estimated. ``tracker``: one built by the caller (of ``profile``'s kind, e.g. with its
+    own torso source), instead of ``build_tracker``'s."""
     config = make_config(profile, **overrides)
     # the seed starts where its hand-measured body was measured; the default finds the body
     # itself and starts with the sequence
@@ -210,13 +232,18 @@ def track_sequence(data: SequenceData, profile: str = "seed", tracker: Any = Non
     start_ns = data.t0_ns + int(round(start_t * 1e9)) - int(0.5e9 / data.fps)
     outs_t, outs_j, outs_p, outs_r = [], [], [], []
     track_s = 0.0
-    for stamp, cloud in zip(data.set_stamps, data.clouds):
+    # an output is paired with the ground-truth frame its set was captured at: the set's
+    # capture time when known (synthetic data), else its stamp (which carries the hidden host
+    # latency: 10-60 ms at realism thesis, a period or two at 30 Hz)
+    by_capture = pair == "capture" and data.set_capture_ns is not None
+    keys = data.set_capture_ns if by_capture else data.set_stamps
+    for stamp, key, cloud in zip(data.set_stamps, keys, data.clouds):
         if stamp < start_ns:
             continue
         t0 = time.perf_counter()
         r = tracker.step(cloud, int(stamp))
         track_s += time.perf_counter() - t0
-        outs_t.append(int(stamp))
+        outs_t.append(int(key))
         outs_j.append(r.joints)
         outs_p.append(r.present)
         outs_r.append(r)
@@ -316,7 +343,8 @@ class FusedCache:
         return SequenceData(meta["name"], meta["groups"], meta["fps"], meta["t0_ns"], z["set_stamps"], clouds,
                             meta["cameras_in_set"], z["gt_t"], z["gt_stamp"], z["gt_joints"], z["gt_observed"],
                             body_config_from_dict(meta["body"], key), meta["stage_ms"], singles,
-                            ArmSurface.from_arrays(z))
+                            ArmSurface.from_arrays(z),
+                            z["set_capture_ns"] if "set_capture_ns" in z.files else None)
 
     def save(self, key: str, d: SequenceData) -> None:
         """Store ``d`` under ``key`` (written to a temporary file and renamed, so a reader never sees half a
@@ -333,6 +361,8 @@ class FusedCache:
             extra[f"single_points_{cam}"] = np.concatenate(clouds) if clouds else np.zeros((0, 3), np.float32)
         if d.arm_surface is not None:
             extra.update(d.arm_surface.arrays())
+        if d.set_capture_ns is not None:
+            extra["set_capture_ns"] = d.set_capture_ns
         tmp = self.root / f"{key}.tmp.npz"
         np.savez(tmp, meta=np.array(meta, dtype=object), offsets=offs, points=pts, set_stamps=d.set_stamps,
                  gt_t=d.gt_t, gt_stamp=d.gt_stamp, gt_joints=d.gt_joints, gt_observed=d.gt_observed, **extra)

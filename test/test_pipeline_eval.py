@@ -61,6 +61,52 @@ def test_cache_round_trip(tmp_path, data):
     np.testing.assert_array_equal(back.clouds[3], data.clouds[3])
     np.testing.assert_array_equal(back.singles["kinect2_2"][2], data.singles["kinect2_2"][2])
     assert back.body.start_t == data.body.start_t
+    np.testing.assert_array_equal(back.set_capture_ns, data.set_capture_ns)
+
+
+def test_sets_know_their_capture_time(data):
+    # each set's capture time is its members' true depth times: the ground truth's clock, a
+    # few ms from its frame's stamp; the stamps carry the hidden host latency on top (thesis)
+    cap, gt = data.set_capture_ns, data.gt_stamp
+    assert cap is not None and len(cap) == len(data.set_stamps)
+    near = np.abs(cap[:, None] - gt[None, :]).min(axis=1)
+    assert near.max() < 20e6
+    assert (data.set_stamps - cap).mean() > 5e6
+
+
+class _Replay:
+    """A tracker that reports the true joints of the frame its cloud (one point: the index)
+    was captured at."""
+
+    def __init__(self, truth):
+        from fivesix_tracking.tracker.result import TrackResult
+
+        self.truth, self.cls = truth, TrackResult
+
+    def step(self, cloud, stamp):
+        j = self.truth[int(cloud[0, 0])]
+        z = np.zeros(0)
+        return self.cls(stamp, 0, j, np.ones(len(j), bool), z, (), None, z, z, z)
+
+
+def test_outputs_pair_with_the_frame_they_were_captured_at():
+    """At 30 Hz a host latency of 44 ms is more than a period: paired by stamp every output
+    would be scored against a later frame (or none); paired by capture time, against its own."""
+    from fivesix_tracking.evaluation import SequenceData
+    from fivesix_tracking.joints import N_JOINTS
+
+    T, period = 90, int(1e9 / 30)
+    t = np.arange(T) / 30.0
+    gt_stamp = 10 ** 18 + np.arange(T, dtype=np.int64) * period
+    truth = np.zeros((T, N_JOINTS, 3))
+    truth[:, :, 0] = t[:, None]  # everything moves 1 m/s along x
+    d = SequenceData("s", {}, 30.0, int(gt_stamp[0]), gt_stamp + 44_000_000,
+                     [np.array([[i, 0.0, 0.0]], np.float32) for i in range(T)], [("a",)] * T, t, gt_stamp,
+                     truth, np.ones((T, N_JOINTS), bool), None, set_capture_ns=gt_stamp + 1_000)
+    by_capture = score([d], [track_sequence(d, "default", tracker=_Replay(truth))], envelope=False)
+    by_stamp = score([d], [track_sequence(d, "default", tracker=_Replay(truth), pair="stamp")], envelope=False)
+    assert by_capture["mean_error_mm"] < 1e-6 and by_capture["miss_rate"] == 0
+    assert by_stamp["mean_error_mm"] > 30.0
 
 
 def test_eval_from_a_bag_matches_the_json_contract(tmp_path, capsys):
