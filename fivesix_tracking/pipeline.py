@@ -60,6 +60,20 @@ class StageTimes:
         return {k: round(1000.0 * v / max(self.counts[k], 1), 2) for k, v in sorted(self.seconds.items())}
 
 
+#: how far apart the four Kinects' stamps of one instant can lie (s): host stamps carry each
+#: bridge's latency, 10-60 ms at realism ``thesis`` (synth.realism), plus its jitter
+STAMP_SPREAD_S = 0.05
+
+
+def set_slop_ns(fps: float) -> int:
+    """The set assembler's slop at ``fps``: half a period, but at least the stamps' spread
+    (:data:`STAMP_SPREAD_S`), and at most a period (one frame a camera a set). 5 Hz: 100 ms;
+    30 Hz: 33 ms, where half a period (16.7 ms) split the cameras of one instant into sets of
+    one or two (issue 14: 8% of s1_a1's sets had all four cameras)."""
+    period = 1.0 / fps
+    return int(round(1e9 * min(period, max(0.5 * period, STAMP_SPREAD_S))))
+
+
 class DetectionPipeline:
     """Events in, fused person clouds out (``on_set`` is called for each fused set)."""
 
@@ -74,7 +88,7 @@ class DetectionPipeline:
         self.fusion = CloudFusion({n: c.camera.T_world_cam for n, c in self.cameras.items()}, fusion)
         self.set_fusion = SetFusion(self.fusion, list(self.cameras))
         period = int(1e9 / fps)
-        self.assembler = SetAssembler(list(self.cameras), slop_ns=period // 2, timeout_ns=period)
+        self.assembler = SetAssembler(list(self.cameras), slop_ns=set_slop_ns(fps), timeout_ns=period)
         self.keep_segmentation = keep_segmentation
         self.singles = singles  # also fuse each camera on its own (thesis Fig. 4.22-4.24)
         self.times = StageTimes()

@@ -159,3 +159,15 @@ def test_variants_render_once_and_equal_separate_runs():
         assert got.cameras_in_set == want.cameras_in_set
         assert all(np.array_equal(a, b) for a, b in zip(got.clouds, want.clouds))
     assert all("kinect2_3" not in c for c in both[1].cameras_in_set)
+
+
+def test_set_slop_covers_the_stamps_spread_within_a_period():
+    from fivesix_tracking.pipeline import DetectionPipeline, STAMP_SPREAD_S, set_slop_ns
+
+    assert set_slop_ns(5.0) == 100_000_000  # half a period, as before
+    assert set_slop_ns(30.0) == 33_333_333  # half a period (16.7 ms) is less than the spread
+    assert 0.5e9 / 15.0 < set_slop_ns(15.0) == int(STAMP_SPREAD_S * 1e9) <= 1e9 / 15.0
+    from fivesix_tracking.evaluation import _camera_configs_for
+
+    pipe = DetectionPipeline(_camera_configs_for(Workcell(sequence(1, 1, n_frames=2))), fps=30.0)
+    assert pipe.assembler.slop_ns == set_slop_ns(30.0)

@@ -536,6 +536,9 @@ class SegmenterNode(FivesixNode):
             "camera_info": self.stage.intrinsics is not None, "valid_depth_share": self.valid_share,
             "empty_depth_streak": self.empty_streak,
         }
+        seg = self.stage.segmenter
+        if seg is not None:  # frames segmented in the region of interest / whole / whole again (issue 14)
+            values.update({f"roi_{k}_frames": v for k, v in seg.roi_counts.items()})
         blind = self.empty_streak > 0 and (self.last_valid_depth_at is None
                                            or now - self.last_valid_depth_at > max(2.0, 3 * self.p.diagnostics_period))
         if blind:
