@@ -22,7 +22,7 @@ import os
 
 import numpy as np
 
-from fivesix_tracking.evaluation import FusedCache, score, track_sequence
+from fivesix_tracking.evaluation import FusedCache, _pair_window_ns, score, track_sequence
 from fivesix_tracking.joints import CHEST, L_SHOULDER, R_SHOULDER, TRACKED_JOINTS
 
 
@@ -40,18 +40,20 @@ def load(cache: str, name: str, fps: float):
     return best
 
 
-def per_frame(d, o):
+def per_frame(d, o, by_capture=True):
     """Per ground-truth frame (T,): the tracked joints' errors (T, 4) m (NaN: not both), missed
-    (T, 4), whether a fused set was within half a period, the torso error (T,) m."""
+    (T, 4), whether a fused set was within the pairing's window (by its capture time or its
+    stamp), the torso error (T,) m."""
     js = list(TRACKED_JOINTS)
     err = np.linalg.norm(o.est[:, js] - d.gt_joints[:, js], axis=2)
     both = o.present[:, js] & d.gt_observed[:, js] & np.isfinite(err)
     missed = d.gt_observed[:, js] & ~(o.present[:, js] & np.isfinite(err))
-    st = np.asarray(d.set_stamps)
+    by_capture = by_capture and d.set_capture_ns is not None
+    st = np.asarray(d.set_capture_ns if by_capture else d.set_stamps)
     if len(st):
         i = np.clip(np.searchsorted(st, d.gt_stamp), 1, len(st) - 1) if len(st) > 1 else np.zeros(len(d.gt_stamp), int)
         near = np.minimum(np.abs(st[i] - d.gt_stamp), np.abs(st[np.maximum(i - 1, 0)] - d.gt_stamp))
-        has_set = near <= int(0.5e9 / d.fps)
+        has_set = near <= _pair_window_ns(d.fps, by_capture)
     else:
         has_set = np.zeros(len(d.gt_stamp), bool)
     tj = [CHEST, R_SHOULDER, L_SHOULDER]
@@ -59,9 +61,9 @@ def per_frame(d, o):
     return np.where(both, err, np.nan), missed, has_set, torso
 
 
-def summary(d, o, keep):
+def summary(d, o, keep, by_capture=True):
     """A@10cm, E (mm) and miss over the scored frames in ``keep`` (from 1 s in, as the metrics)."""
-    err, missed, has_set, torso = per_frame(d, o)
+    err, missed, has_set, torso = per_frame(d, o, by_capture)
     k = keep & o.scored & (d.gt_t - d.gt_t[0] >= 1.0 - 1e-9)
     e = err[k]
     n_pairs = int(k.sum()) * err.shape[1]
@@ -103,7 +105,7 @@ def main() -> None:
             if d.set_capture_ns is not None:
                 s["stamp_minus_capture_ms"] = round(float(np.mean(d.set_stamps - d.set_capture_ns)) / 1e6, 1)
                 s["paired_by_stamp"] = summary(d, track_sequence(d, a.profile, pair="stamp"),
-                                               np.ones(len(d.gt_t), bool))
+                                               np.ones(len(d.gt_t), bool), by_capture=False)
             s["sets_all_cameras"] = round(float(np.mean([len(c) == 4 for c in d.cameras_in_set])), 4)
             s["sets"] = len(d.set_stamps)
             s["gt_frames"] = len(d.gt_t)

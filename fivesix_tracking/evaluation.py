@@ -214,6 +214,20 @@ class TrackOutput:
     results: list = field(default_factory=list)  # the tracker's TrackResults, in stamp order (envelopes)
 
 
+KINECT_PERIOD_NS = int(1e9 / 30)
+
+
+def _pair_window_ns(fps: float, by_capture: bool) -> int:
+    """How far (ns) an output's stamp (or its set's capture time) may lie from a ground-truth
+    frame's to be scored against it: half a period; by capture time at least a Kinect period,
+    because a frame's ground-truth time is the mean of the four cameras' capture times, whose
+    phases are independent within a Kinect period, and a set holding some of them (a camera
+    dropped, or in the next set) has a mean up to about a period away (at 30 Hz half a period
+    left 5-17% of the frames of s1_a1/a5 without an output)."""
+    half = int(0.5e9 / fps)
+    return max(half, KINECT_PERIOD_NS) if by_capture else half
+
+
 def track_sequence(data: SequenceData, profile: str = "seed", tracker: Any = None, pair: str = "capture",
                    **overrides: Any) -> TrackOutput:
     """Run a tracker over the fused sets and line its outputs up with the ground-truth frames:
@@ -258,7 +272,7 @@ def track_sequence(data: SequenceData, profile: str = "seed", tracker: Any = Non
         if len(ot) > 1:
             left = ot[idx - 1]
             idx = np.where(np.abs(data.gt_stamp - left) <= np.abs(ot[idx] - data.gt_stamp), idx - 1, idx)
-        near = np.abs(ot[idx] - data.gt_stamp) <= int(0.5e9 / data.fps)
+        near = np.abs(ot[idx] - data.gt_stamp) <= _pair_window_ns(data.fps, by_capture)
         for i in np.nonzero(near & scored)[0]:
             est[i] = outs_j[idx[i]]
             present[i] = outs_p[idx[i]]
