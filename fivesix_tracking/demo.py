@@ -110,7 +110,9 @@ def write_params(out: Path, subject: int, action: int, fps: float, profile: str 
     if fps > 5.0:  # config/workcell.yaml's notes for 30 Hz
         common.setdefault("segmenter", {})["inter_message_lower_bound"] = round(0.45 / fps, 4)
         fusion = doc.setdefault("fusion", {}).setdefault("ros__parameters", {})
-        fusion["slop"] = round(0.5 / fps, 4)
+        from .pipeline import set_slop_ns  # the offline pipeline's slop: half a period split one instant's cameras
+
+        fusion["slop"] = round(set_slop_ns(fps) / 1e9, 4)
         fusion["timeout"] = 0.0
     path = out / "workcell.yaml"
     path.write_text(f"# fivesix demo: {seq.name} at {fps:g} Hz (written by `fivesix demo`; the shipped "
