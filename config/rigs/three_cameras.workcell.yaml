@@ -126,6 +126,15 @@
           max_depth_mm: 4500
           max_distance_from_centre_m: 1.6   # points this far from the cloud's median go (m; 0 = off)
           workcell_box: [-0.8, 1.3, -1.45, 2.0, 0.02, 2.6]   # points outside this box go ([.nan] = off)
+        roi:                          # segmentation in a window around the last frame's masks (issue 14; colour mode)
+          enabled: true               # false: every frame over the whole image (the thesis)
+          max_speed_mps: 2.5          # the window: the last masks grown by this speed x the frame interval ...
+          pad_px: 10                  # ... plus this (px)
+          edge_px: 8                  # a result this close to the window's edge: the frame again over the whole image (px)
+          full_every: 15              # a whole-image pass at least every this many frames
+          max_dt_s: 0.5               # ... and after a gap longer than this (s)
+          max_fraction: 0.65          # ... and when the window would cover more of the image than this
+          default_dt_s: 0.2           # the frame interval when the frames carry no stamps (s)
 
 # ---- per-camera segmenter values -----------------------------------------------------------
 # background.threshold_mm: 100 for the near cameras, 50 for the far ones (thesis 3.2.1.2).
