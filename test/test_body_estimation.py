@@ -9,6 +9,7 @@ turned and moved; one runs the real pipeline on a few rendered frames.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -586,3 +587,34 @@ def test_a_section_of_few_points_does_not_overrule():
         diag = {}
         be.estimate_torso(cloud, prior=s.moved(yaw=math.radians(60.0)), diag=diag)
         assert diag["prior_overruled"] is overrules, len(diag["section"].inner)
+
+
+def test_a_round_section_weighs_its_yaw_less():
+    """A nearly round chest section mirrors about a band of lines: its turn rate is given less
+    weight in the track (``yaw_confidence``, from the section's elongation: EstimatorSettings.yaw_aspect,
+    on in YAW_SETTINGS, off in the default);
+    searched about the track's prediction, such a section's line followed the prediction's own
+    turn, the turn rate grew, and a person standing at the table turned round in a second (5six
+    s1_a1). A trunk as elongated as most (aspect 1.375) keeps the full weight."""
+    H, sw = 1.70, 0.38
+    j = body_joints(H, sw, pose="down")
+    diag_round, diag_trunk = {}, {}
+    from fivesix_tracking.tracker.torso.estimate import YAW_SETTINGS
+
+    r = be.estimate_torso(body_cloud(j, H, half=(0.149, 0.13)), None, None, YAW_SETTINGS, diag=diag_round)
+    t = be.estimate_torso(body_cloud(j, H), None, None, YAW_SETTINGS, diag=diag_trunk)
+    assert r is not None and t is not None
+    assert t.yaw_confidence == 1.0
+    assert 0.2 <= r.yaw_confidence < 0.5, diag_round["section"].aspect
+    # off in the default (the held-out halves fell with it): every section's yaw weighed alike
+    assert be.estimate_torso(body_cloud(j, H, half=(0.149, 0.13))).yaw_confidence == 1.0
+    # the same measured turn gives a track less of a turn rate (what fed the runaway) when the
+    # section that measured it was round (the yaw itself is followed alike)
+    turned, rate = [], []
+    for conf in (1.0, r.yaw_confidence):
+        T = be.TorsoTracker()
+        s0 = T.update(body_cloud(j, H), 0)
+        T._filter(replace(s0, yaw=s0.yaw + math.radians(40.0), yaw_confidence=conf), 200_000_000, first=False)
+        turned.append(abs(math.degrees(_yaw_err(T._yaw, s0.yaw))))
+        rate.append(abs(T._w))
+    assert turned[1] == pytest.approx(turned[0]) and rate[1] < 0.7 * rate[0], (turned, rate)

@@ -54,6 +54,17 @@ class EstimatorSettings:
     overrule_min_inner: int = 100  # ... and holds this many inner points
     overrule_min_coverage: float = 0.7  # ... around this share of its perimeter
     max_aspect: float = 2.0  # a more elongated section is no trunk (arms across it, few points)
+    # The turn rate a section's mirror symmetry gives is weighed by its elongation: (aspect - 1)
+    # / (yaw_aspect - 1), at least 0.2 (1 from yaw_aspect on; 1.0: off, every section alike). A
+    # nearly round section (aspect 1.1-1.2: arms held in front of the chest) mirrors about a band
+    # of lines; searched around the track's prediction, its line followed the prediction's own
+    # turn, the turn rate grew, and a person standing still at the table turned round in a second
+    # (5six s1_a1 at 13.4 s: the yaw went 0 -> -100 deg in five frames, the shoulders swapped,
+    # 0.51 at 10 cm; 0.97 with 1.35, the value of ``ellipse_aspect``). **Off by default**: the
+    # held-out halves fell with it on (mocap report 0.691 -> 0.651, procedural report 0.784 ->
+    # 0.773, 25-frame clips; README "A torso that turns round while standing still").
+    # YAW_SETTINGS has it on.
+    yaw_aspect: float = 1.0
     # a shoulder line more than this off the prior's: its side is chosen as without a prior
     side_gap: float = math.radians(60.0)
     # a section at least this elongated gives the shoulder line by its long axis when the mirror
@@ -109,6 +120,8 @@ class EstimatorSettings:
 
 
 DEFAULT_SETTINGS = EstimatorSettings()
+#: the turn rate of a nearly round section weighed less (off in the default: see ``yaw_aspect``)
+YAW_SETTINGS = EstimatorSettings(yaw_aspect=1.35)
 # the settings that follow a fast bow (issue 11, h6-torso): measured better on the tune halves'
 # bowing clips and the procedural lean clips, worse on the mocap report half (0.698 -> 0.657)
 BOW_SETTINGS = EstimatorSettings(lean_search=True, unlean_section=True, vertical_rise=True)
@@ -436,6 +449,7 @@ def estimate_torso(cloud: np.ndarray, prior: TorsoState | None = None, arm_point
     sq = xy[sl] - c0
     ell = torso_section(_shrink(sq, f_p, cl) if cl < 1.0 else sq) if len(sl) >= 30 else None
     conf = 1.0
+    yaw_conf = 1.0
     yaw_line = None
     if ell is not None:
         centre = c0 + _shrink(ell.centre, f_p, 1.0 / cl)
@@ -460,6 +474,8 @@ def estimate_torso(cloud: np.ndarray, prior: TorsoState | None = None, arm_point
                 yaw_line, shift, share = sagittal_yaw(ell.inner, yaw_line + 0.5 * math.pi, math.radians(12.0))
             centre = centre + _shrink(shift * np.array([-math.sin(yaw_line), math.cos(yaw_line)]), f_p, 1.0 / cl)
             conf *= float(np.clip(share / 0.6, 0.3, 1.0))
+            if st.yaw_aspect > 1.0:  # 1: every section's yaw weighed alike (as before issue 11's fourth pass)
+                yaw_conf = float(np.clip((ell.aspect - 1.0) / (st.yaw_aspect - 1.0), 0.2, 1.0))
             diag.update(sagittal=(yaw_line, shift, share), ellipse_yaw=yaw_e)
             if st.ellipse_aspect <= ell.aspect <= st.max_aspect and _line_gap(yaw_line, yaw_e) > st.sagittal_gap:
                 # a section seen from one side mirrors best about a turned axis; an elongated
@@ -570,8 +586,10 @@ def estimate_torso(cloud: np.ndarray, prior: TorsoState | None = None, arm_point
         for key in ("upper_arm", "forearm", "arm_radius", "bones_frozen"):
             kw[key] = getattr(prior, key)
     diag["roll"] = roll
+    diag["yaw_confidence"] = yaw_conf
     return TorsoState.from_pose(chest, yaw, lean, H, sw, confidence=float(np.clip(conf, 0.0, 1.0)),
-                                half_width=float(hw), half_depth=float(hd), dims_frozen=frozen, roll=roll, **kw)
+                                half_width=float(hw), half_depth=float(hd), dims_frozen=frozen, roll=roll,
+                                yaw_confidence=yaw_conf, **kw)
 
 
 def _shrink(q: np.ndarray, f: np.ndarray, k: float) -> np.ndarray:

@@ -94,6 +94,9 @@ class TorsoState:
     residual: float = 0.0  # this frame's chest estimate off the filter's prediction (m, horizontal)
     yaw_residual: float = 0.0  # ... and its yaw (rad)
     roll: float = 0.0  # the sideways bend (rad, positive: towards the right), after the lean
+    # 0..1: how well this frame's section pins its shoulder line (a nearly round one mirrors
+    # about any line: its turn rate is weighed less in the track, see EstimatorSettings.yaw_aspect)
+    yaw_confidence: float = 1.0
 
     # -- construction ------------------------------------------------------------------------
     @staticmethod

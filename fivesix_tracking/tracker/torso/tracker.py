@@ -199,6 +199,8 @@ class TorsoTracker:
         if n > 2.5:
             self._v *= 2.5 / n
         a, b = alpha_beta_gains(dt, self.yaw_accel, self.yaw_noise / conf)
+        if est.yaw_confidence < 1.0:  # a round section's yaw: its turn rate weighed less
+            b = alpha_beta_gains(dt, self.yaw_accel, self.yaw_noise / (conf * max(est.yaw_confidence, 0.2)))[1]
         pred_y = self._yaw + self._w * dt
         ry = wrap_angle(est.yaw - pred_y)
         self._residual = (self._residual[0], abs(float(ry)))
